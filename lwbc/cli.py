@@ -1,0 +1,121 @@
+"""The ``lwbc`` command line: each subcommand parses its arguments and calls one ``run_*`` function.
+
+Heavy modules are imported inside the handlers so ``lwbc --help`` and ``lwbc info`` stay fast.
+Every ``--json`` flag prints exactly one JSON object as the last line of stdout; progress goes
+to stderr. Any :class:`~lwbc.errors.LwbcError` is printed as one line on stderr, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+
+from lwbc.errors import LwbcError
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def print_json(obj: dict) -> None:
+    """Print one JSON object on a single line of stdout (the last thing a ``--json`` command prints)."""
+    sys.stdout.write(json.dumps(obj, sort_keys=False) + "\n")
+    sys.stdout.flush()
+
+
+def _info(args: argparse.Namespace) -> int:
+    from lwbc.robot.info import run_info
+
+    return run_info(num_dof=args.dof, mjcf=args.mjcf, as_json=args.json)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from lwbc.sim.bench import run_demo
+
+    return run_demo(envs=args.envs, seconds=args.seconds)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    if args.what == "env":
+        from lwbc.sim.bench import run_bench_env
+
+        return run_bench_env(envs=args.envs, seconds=args.seconds, threads=args.threads, as_json=args.json)
+    if args.what == "retarget":
+        from lwbc.motion.bench import run_bench_retarget
+
+        return run_bench_retarget(as_json=args.json, include_cmu=not args.no_cmu)
+    raise LwbcError(f"unknown benchmark {args.what!r}; valid: env, retarget")
+
+
+def _motion_build(args: argparse.Namespace) -> int:
+    from lwbc.motion.build import run_motion_build
+
+    return run_motion_build(source=args.source, path=args.path, out=args.out, manifest=args.manifest,
+                            num_dof=args.dof, fps=args.fps, as_json=args.json)
+
+
+def _motion_info(args: argparse.Namespace) -> int:
+    from lwbc.motion.build import run_motion_info
+
+    return run_motion_info(path=args.path, as_json=args.json)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser (exposed for tests and documentation)."""
+    parser = argparse.ArgumentParser(prog="lwbc", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("info", help="print the G1 model summary")
+    p.add_argument("--dof", type=int, default=27, choices=(27, 29), help="27 (paper) or 29 actuated joints")
+    p.add_argument("--mjcf", default=None, help="validate and summarise an external G1 MJCF instead")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_info)
+
+    p = sub.add_parser("demo", help="build the G1, step the batched simulator, print throughput")
+    p.add_argument("--envs", type=int, default=64, help="number of parallel worlds")
+    p.add_argument("--seconds", type=float, default=5.0, help="wall-clock seconds to run")
+    p.set_defaults(handler=_demo)
+
+    p = sub.add_parser("bench", help="performance benchmarks")
+    p.add_argument("what", choices=("env", "retarget"), help="what to benchmark")
+    p.add_argument("--envs", type=int, default=64, help="[env] number of worlds")
+    p.add_argument("--seconds", type=float, default=10.0, help="[env] seconds per measurement")
+    p.add_argument("--threads", type=int, default=0, help="[env] worker threads (0: all cores)")
+    p.add_argument("--no-cmu", action="store_true", help="[retarget] skip the CMU clips")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_bench)
+
+    p = sub.add_parser("motion", help="build and inspect motion libraries")
+    msub = p.add_subparsers(dest="motion_command", required=True, metavar="ACTION")
+    b = msub.add_parser("build", help="retarget human motion to the G1 and write a motion library")
+    b.add_argument("--source", required=True, choices=("builtin", "bvh", "humanml3d"), help="where the motion comes from")
+    b.add_argument("path", nargs="?", default=None, help="folder of the bvh / humanml3d source")
+    b.add_argument("--manifest", default=None, help="[bvh] JSON manifest with captions per file")
+    b.add_argument("--out", required=True, help="output motion library file (.npz)")
+    b.add_argument("--dof", type=int, default=27, choices=(27, 29), help="robot joints to retarget to")
+    b.add_argument("--fps", type=float, default=None, help="[bvh] override the file's frame rate")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(handler=_motion_build)
+    i = msub.add_parser("info", help="print a motion library's clips")
+    i.add_argument("path", help="motion library file")
+    i.add_argument("--json", action="store_true", help="print one JSON object")
+    i.set_defaults(handler=_motion_info)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``lwbc`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except LwbcError as error:
+        print(f"lwbc: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lwbc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

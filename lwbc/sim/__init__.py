@@ -1,0 +1,1 @@
+"""Batched MuJoCo simulation: worlds, domain randomisation, pushes, observation builders."""
