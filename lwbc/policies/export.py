@@ -1,0 +1,209 @@
+"""ONNX export (``lwbc export``) with a parity check, and ONNX files as Policies.
+
+The exported graph computes joint PD targets directly (normaliser, network and the contract's
+``home + scale * raw`` inside), at the inference setting (CVAE: z = mu). Inputs and outputs,
+all float32 with a dynamic batch axis:
+
+- teacher: ``teacher_state`` (B, 175), ``reference`` (B, 141) -> ``joint_pos_target`` (B, 27)
+- students: ``history`` (B, 20, 90), ``text_emb`` (B, D), ``proprio`` (B, 90) ->
+  ``joint_pos_target`` (B, 27), and for the CVAE also ``latent`` (B, 128) (mu)
+
+The checkpoint metadata (contract, arch, text encoder) is stored as JSON under the
+``lwbc_meta`` key of the ONNX ``metadata_props``, so the file alone is a complete policy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from lwbc.errors import LwbcError
+from lwbc.policies.checkpoint import build_module, contract_of, read_checkpoint
+from lwbc.policies.students import StudentPolicyBase
+from lwbc.policies.teacher import TeacherPolicyBase
+from lwbc.text.encoders import TextEncoder
+
+OPSET = 18
+PARITY_TOL = 1e-5
+META_PROP = "lwbc_meta"
+
+
+class _TargetsGraph(nn.Module):
+    """The network plus the contract's affine map to joint targets: what goes into the ONNX graph."""
+
+    def __init__(self, module: nn.Module, meta: Mapping[str, Any]) -> None:
+        super().__init__()
+        contract = contract_of(meta)
+        self.net = module
+        self.register_buffer("offset", torch.tensor(contract.action_offset_rad, dtype=torch.float32))
+        self.register_buffer("scale", torch.tensor(contract.action_scale, dtype=torch.float32))
+
+
+class _TeacherGraph(_TargetsGraph):
+    def forward(self, teacher_state: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        return self.offset + self.scale * self.net(teacher_state, reference)
+
+
+class _MlpGraph(_TargetsGraph):
+    def forward(self, history: torch.Tensor, text_emb: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        return self.offset + self.scale * self.net(history, text_emb, proprio)
+
+
+class _CvaeGraph(_TargetsGraph):
+    def forward(self, history: torch.Tensor, text_emb: torch.Tensor,
+                proprio: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mu = self.net.encode_mean(history, text_emb)
+        return self.offset + self.scale * self.net.decode(mu, proprio), mu
+
+
+_GRAPHS: dict[str, type[_TargetsGraph]] = {"teacher": _TeacherGraph, "mlp": _MlpGraph, "cvae": _CvaeGraph}
+
+
+def io_names(meta: Mapping[str, Any]) -> tuple[list[str], list[str]]:
+    """(input names, output names) of the exported graph for a checkpoint kind."""
+    if meta["kind"] == "teacher":
+        return ["teacher_state", "reference"], ["joint_pos_target"]
+    outputs = ["joint_pos_target", "latent"] if meta["kind"] == "cvae" else ["joint_pos_target"]
+    return ["history", "text_emb", "proprio"], outputs
+
+
+def example_inputs(meta: Mapping[str, Any], batch: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Random float32 inputs of the right shapes (text embeddings unit length, as encoders give)."""
+    rng = np.random.default_rng(seed)
+    arch = meta["arch"]
+    if meta["kind"] == "teacher":
+        shapes = {"teacher_state": (batch, arch["state_dim"]), "reference": (batch, arch["reference_dim"])}
+    else:
+        shapes = {"history": (batch, arch["history_steps"], arch["obs_dim"]),
+                  "text_emb": (batch, arch["text_dim"]), "proprio": (batch, arch["obs_dim"])}
+    out = {k: rng.standard_normal(s).astype(np.float32) for k, s in shapes.items()}
+    if "text_emb" in out:
+        out["text_emb"] /= np.linalg.norm(out["text_emb"], axis=1, keepdims=True)
+    return out
+
+
+def _session(path: Path, threads: int) -> Any:
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+
+
+def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.PathLike[str],
+                batch: int = 8, seed: int = 0) -> dict[str, Any]:
+    """Write ``module`` as ONNX with ``meta`` attached; raise unless onnxruntime matches torch within 1e-5."""
+    import onnx
+
+    path = Path(onnx_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    graph = _GRAPHS[meta["kind"]](module, meta).eval()
+    inputs, outputs = io_names(meta)
+    sample = example_inputs(meta, batch, seed)
+    args = tuple(torch.from_numpy(sample[k]) for k in inputs)
+    dim = torch.export.Dim("batch", min=1, max=1 << 16)
+    # The exporter warns that all inputs share one batch-axis name: that is intended.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            torch.onnx.export(graph, args, str(path), input_names=inputs, output_names=outputs,
+                              opset_version=OPSET, dynamo=True, external_data=False, verbose=False,
+                              dynamic_shapes={k: {0: dim} for k in inputs})
+        except Exception as err:  # the exporter raises many types; the first line says enough
+            raise LwbcError(f"{path}: ONNX export failed: {str(err).splitlines()[0][:300]}") from err
+    model = onnx.load(str(path))
+    meta_json = json.dumps({k: v for k, v in meta.items() if k != "source"}, sort_keys=True)
+    for key, value in ((META_PROP, meta_json), ("lwbc_kind", str(meta["kind"])),
+                       ("lwbc_format_version", str(meta["format_version"]))):
+        model.metadata_props.add(key=key, value=value)
+    onnx.save(model, str(path))
+
+    with torch.inference_mode():
+        expected = graph(*args)
+    expected = expected if isinstance(expected, tuple) else (expected,)
+    got = _session(path, threads=1).run(outputs, {k: sample[k] for k in inputs})
+    diff = max(float(np.max(np.abs(g - e.numpy()))) for g, e in zip(got, expected))
+    if not diff <= PARITY_TOL:
+        raise LwbcError(f"{path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOL:g}) on random inputs; "
+                        "the export is not trustworthy")
+    return {"onnx": str(path), "kind": meta["kind"], "opset": OPSET, "inputs": inputs, "outputs": outputs,
+            "max_abs_diff": diff, "size_bytes": path.stat().st_size}
+
+
+def read_onnx_meta(onnx_path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The lwbc metadata stored in an exported ONNX file."""
+    path = Path(onnx_path)
+    if not path.is_file():
+        raise LwbcError(f"{path}: ONNX file not found")
+    try:
+        props = _session(path, threads=1).get_modelmeta().custom_metadata_map
+    except Exception as err:  # onnxruntime raises its own exception types for unreadable files
+        raise LwbcError(f"{path}: onnxruntime could not load it ({str(err).splitlines()[0][:200]})") from err
+    if META_PROP not in props:
+        raise LwbcError(f"{path}: not an lwbc export (no {META_PROP!r} in metadata_props; found: "
+                        f"{', '.join(props) or 'none'})")
+    meta = json.loads(props[META_PROP])
+    meta["source"] = str(path)
+    return meta
+
+
+class OnnxStudentPolicy(StudentPolicyBase):
+    """An exported CVAE / MLP student run by onnxruntime (full graph every step)."""
+
+    def __init__(self, onnx_path: str | os.PathLike[str], encoder: TextEncoder | None = None, threads: int = 1) -> None:
+        super().__init__(read_onnx_meta(onnx_path), encoder)
+        self.session = _session(Path(onnx_path), threads)
+        self._outputs = io_names(self.meta)[1]
+
+    def _infer(self, history: np.ndarray, text_emb: np.ndarray, proprio: np.ndarray,
+               changed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        feeds = {"history": np.ascontiguousarray(history), "text_emb": np.ascontiguousarray(text_emb, np.float32),
+                 "proprio": proprio}
+        out = self.session.run(self._outputs, feeds)
+        return out[0], (out[1] if len(out) > 1 else None)
+
+
+class OnnxTeacherPolicy(TeacherPolicyBase):
+    """An exported teacher run by onnxruntime."""
+
+    def __init__(self, onnx_path: str | os.PathLike[str], threads: int = 1) -> None:
+        super().__init__(read_onnx_meta(onnx_path))
+        self.session = _session(Path(onnx_path), threads)
+
+    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        return self.session.run(["joint_pos_target"], {"teacher_state": teacher_state, "reference": reference})[0]
+
+
+def load_onnx_policy(onnx_path: str | os.PathLike[str], encoder: TextEncoder | None = None,
+                     threads: int = 1) -> OnnxStudentPolicy | OnnxTeacherPolicy:
+    """An exported file as a Policy of its kind."""
+    meta = read_onnx_meta(onnx_path)
+    if meta["kind"] == "teacher":
+        if encoder is not None:
+            raise LwbcError(f"{onnx_path}: the teacher takes no text encoder")
+        return OnnxTeacherPolicy(onnx_path, threads)
+    return OnnxStudentPolicy(onnx_path, encoder, threads)
+
+
+def run_export(policy: str, onnx_path: str, as_json: bool = False) -> int:
+    """``lwbc export --policy CKPT --onnx OUT``: export, check parity, report the max abs difference."""
+    meta, state = read_checkpoint(policy)
+    result = export_onnx(build_module(meta, state), meta, onnx_path)
+    result["policy"] = meta["source"]
+    print(f"exported {meta['kind']} {meta['source']} -> {result['onnx']} (opset {OPSET}); onnxruntime vs torch "
+          f"max abs diff {result['max_abs_diff']:.2e}", file=sys.stderr)
+    if as_json:
+        from lwbc.cli import print_json
+
+        print_json(result)
+    return 0

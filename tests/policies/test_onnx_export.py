@@ -1,0 +1,104 @@
+"""ONNX export: parity with torch, metadata, ONNX files as interchangeable policies, the CLI entry."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from lwbc.errors import LwbcError
+from lwbc.policies import export as ex
+from lwbc.policies.checkpoint import load_policy, make_contract, make_meta, save_checkpoint
+from lwbc.policies.students import make_student, make_student_cfg
+from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
+from lwbc.text.encoders import HashingEncoder
+
+ENC = HashingEncoder(24)
+
+
+def _checkpoint(kind: str, path: Path) -> Path:
+    torch.manual_seed(0)
+    if kind == "teacher":
+        net = TeacherActor(make_teacher_cfg())
+        meta = make_meta("teacher", net.cfg.to_dict(), make_contract())
+    else:
+        net = make_student(make_student_cfg(kind, "compact", ENC.dim))
+        meta = make_meta(kind, net.cfg.to_dict(), make_contract(), ENC)
+    return save_checkpoint(path, net, meta)
+
+
+@pytest.fixture(scope="module", params=["teacher", "cvae", "mlp"])
+def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path, Path, str]:
+    """A checkpoint of each kind exported through ``run_export`` (the ``lwbc export`` entry point)."""
+    import contextlib
+    import io
+
+    kind = request.param
+    tmp = tmp_path_factory.mktemp(kind)
+    ckpt = _checkpoint(kind, tmp / f"{kind}.pt")
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert ex.run_export(str(ckpt), str(tmp / f"{kind}.onnx"), as_json=True) == 0
+    return kind, ckpt, tmp / f"{kind}.onnx", out.getvalue()
+
+
+def test_parity_within_tolerance(exported) -> None:
+    """onnxruntime reproduces torch to 1e-5, and the reported difference is the measured one."""
+    _, _, _, stdout = exported
+    result = json.loads(stdout.strip().splitlines()[-1])
+    assert 0.0 <= result["max_abs_diff"] <= 1e-5 and result["opset"] >= 17
+
+
+def test_metadata_props_hold_the_contract(exported) -> None:
+    """The ONNX file alone carries kind, joint order and action map for deployment."""
+    import onnx
+
+    kind, _, onnx_path, _ = exported
+    props = {p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}
+    meta = json.loads(props["lwbc_meta"])
+    assert props["lwbc_kind"] == kind == meta["kind"]
+    assert meta["contract"]["joint_names"] == list(make_contract().joint_names)
+    assert (meta["text_encoder"] is None) == (kind == "teacher")
+
+
+def test_onnx_policy_acts_like_the_checkpoint(exported) -> None:
+    """An ONNX file is interchangeable with its checkpoint in evaluation (same targets, same latent)."""
+    kind, ckpt, onnx_path, _ = exported
+    encoder = None if kind == "teacher" else ENC
+    torch_policy, onnx_policy = load_policy(ckpt, encoder=encoder), load_policy(onnx_path, encoder=encoder)
+    rng = np.random.default_rng(1)
+    for _ in range(6):
+        obs = {"proprio": rng.standard_normal((5, 90)).astype(np.float32),
+               "teacher_state": rng.standard_normal((5, 175)).astype(np.float32),
+               "reference": rng.standard_normal((5, 141)).astype(np.float32), "text": "wave"}
+        np.testing.assert_allclose(onnx_policy.act(obs), torch_policy.act(obs), rtol=0, atol=1e-5)
+        if kind == "cvae":
+            np.testing.assert_allclose(onnx_policy.latent(), torch_policy.latent(), rtol=0, atol=1e-5)
+        else:
+            assert onnx_policy.latent() is None
+
+
+def test_parity_failure_is_loud(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """If onnxruntime disagreed with torch, export must fail rather than ship a wrong file."""
+    from lwbc.policies.checkpoint import build_module, read_checkpoint
+
+    meta, state = read_checkpoint(_checkpoint("teacher", tmp_path / "t.pt"))
+    monkeypatch.setattr(ex, "PARITY_TOL", -1.0)
+    with pytest.raises(LwbcError, match="onnxruntime differs from torch by"):
+        ex.export_onnx(build_module(meta, state), meta, tmp_path / "t.onnx")
+
+
+def test_foreign_onnx_is_refused(tmp_path: Path) -> None:
+    """An ONNX file without lwbc metadata cannot be driven as a policy."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "g",
+                              [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])])
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)]), str(tmp_path / "f.onnx"))
+    with pytest.raises(LwbcError, match="f.onnx: not an lwbc export"):
+        load_policy(tmp_path / "f.onnx")
