@@ -208,6 +208,8 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
 
     home = home_joint_pos(cfg.actuated_joints)
     spec.add_key(name="home", qpos=[*HOME_PELVIS_POS_M, 1.0, 0.0, 0.0, 0.0, *home], ctrl=list(home))
+    from lwbc.robot.sensors import add_observation_sensors  # local: sensors builds on this module
+    add_observation_sensors(spec, cfg)
     return spec
 
 

@@ -1,0 +1,508 @@
+"""N independent G1 worlds stepped together with ``mujoco.rollout``.
+
+One control step holds the PD targets for ``substeps`` physics steps. The stepping machinery
+is MuJoCo's own thread pool (``mujoco.rollout.Rollout``): it takes one ``MjModel`` per world
+(so each world carries its own randomised parameters) and one ``MjData`` per thread, releases
+the GIL, and returns every world's state and sensor values as arrays with a leading world
+axis, so nothing in a control step loops over worlds in Python. ``lwbc bench env`` measures it
+against a ``concurrent.futures`` pool calling ``mj_step(m, d, nstep=4)`` per world and against
+``mujoco.batch.Batch``; on the development machine the rollout pool was the fastest or tied,
+and it needs no per-world Python calls to gather the state.
+
+The state arrays describe the state *after* the step. Sensor quantities (keypoints, foot
+velocities, contact forces) and the actuator torques are the ones MuJoCo computed in the last
+substep, i.e. at the state one physics step (5 ms) earlier; body-frame keypoints use the base
+pose of that same instant, so they are a consistent rigid-body quantity.
+
+Each rollout starts from a fully specified state with a zero solver warm start, so a world's
+trajectory does not depend on which thread ran it: same seed, same trajectories, for any
+thread count.
+
+Failures (a NaN/Inf state, or a MuJoCo warning, which makes the rollout stop early or reset
+the world itself) are detected per world; the world is reset to home, counted, and reported
+in :class:`StepInfo`. A world whose state is non-finite before a step (written from outside)
+is reset before stepping.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from dataclasses import dataclass, field
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from lwbc.errors import LwbcError
+from lwbc.robot.g1 import G1Cfg, ROOT_BODY, build_g1_model, make_g1_cfg
+from lwbc.robot.sensors import sensor_index
+from lwbc.sim.observations import (
+    build_privileged_obs, build_proprio_obs, build_teacher_state, projected_gravity,
+    quat_to_rotmat, to_base_frame, to_world_frame,
+)
+from lwbc.sim.randomization import (
+    PushScheduler, RandomizationCfg, apply_world_params, make_randomization_cfg, sample_reset,
+    sample_world_params, term_rngs,
+)
+
+FULL_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class SimCfg:
+    """How to build and step the batched simulator."""
+
+    num_envs: int
+    """Number of independent worlds."""
+    seed: int = 0
+    """Seed of every random draw (startup, reset and push terms each get their own stream)."""
+    threads: int = 0
+    """Worker threads; 0 uses every core available to the process."""
+    randomization: RandomizationCfg = field(default_factory=lambda: make_randomization_cfg(enabled=False))
+    """Domain randomisation (all terms off by default)."""
+    g1: G1Cfg = field(default_factory=make_g1_cfg)
+    """Robot model; its physics and control rates set the substeps."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.num_envs, (int, np.integer)) or self.num_envs < 1:
+            raise LwbcError(f"num_envs must be a positive integer, got {self.num_envs!r}")
+        if not isinstance(self.threads, (int, np.integer)) or self.threads < 0:
+            raise LwbcError(f"threads must be >= 0 (0: all cores), got {self.threads!r}")
+        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise LwbcError(f"seed must be a non-negative integer, got {self.seed!r}")
+
+    @property
+    def num_threads(self) -> int:
+        """Threads actually used: ``threads`` (or all cores), at most one per world."""
+        return max(1, min(self.threads or available_cores(), self.num_envs))
+
+
+def make_sim_cfg(num_envs: int, seed: int = 0, threads: int = 0,
+                 randomization: RandomizationCfg | None = None, num_dof: int = 27,
+                 **g1_overrides: object) -> SimCfg:
+    """Simulator configuration; ``randomization=None`` switches every randomisation term off."""
+    g1 = make_g1_cfg(num_dof, **g1_overrides)
+    return SimCfg(num_envs=num_envs, seed=seed, threads=threads, g1=g1,
+                  randomization=randomization or make_randomization_cfg(enabled=False))
+
+
+class RolloutStepper:
+    """Advance N worlds by ``substeps`` physics steps with controls held, on MuJoCo's thread pool."""
+
+    def __init__(self, models: list[mujoco.MjModel], threads: int, substeps: int) -> None:
+        self.models = models
+        self.threads = threads
+        self.substeps = substeps
+        # nthread=0 runs on the calling thread (GIL released): no pool thread for 1 worker
+        self._pool = mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0)
+        self._datas = [mujoco.MjData(models[0]) for _ in range(threads)]
+        n = len(models)
+        self.state_out = np.zeros((n, substeps, mujoco.mj_stateSize(models[0], FULL_STATE)))
+        self.sensor_out = np.zeros((n, substeps, models[0].nsensordata))
+
+    def advance(self, state: np.ndarray, control: np.ndarray) -> None:
+        """Step from (N, nstate) ``state`` with (N, substeps, ncontrol) ``control`` into the outputs."""
+        self._pool.rollout(self.models, self._datas, state, control, control_spec=CONTROL_SPEC,
+                           nstep=self.substeps, state=self.state_out, sensordata=self.sensor_out,
+                           skip_checks=True)
+
+    def close(self) -> None:
+        """Stop the thread pool."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What happened in one control step (arrays have a leading world axis)."""
+
+    failed: np.ndarray
+    """(N,) bool: the world failed (non-finite state or MuJoCo warning) and was reset to home."""
+    failures_total: int
+    """Failures since construction, all worlds."""
+    pushed: np.ndarray
+    """(N,) bool: the world was pushed at the end of this step."""
+    push_delta_vel_w: np.ndarray
+    """(N, 3) base velocity change of this step's push (zero where none), world frame."""
+
+
+class BatchedSim:
+    """N G1 worlds with per-world parameters, resets, pushes and vectorised state arrays."""
+
+    def __init__(self, cfg: SimCfg) -> None:
+        self.cfg = cfg
+        self.num_envs = n = cfg.num_envs
+        self.base_model = base = build_g1_model(cfg.g1)
+        self.substeps = cfg.g1.substeps
+        self.physics_dt_s = float(base.opt.timestep)
+        self.dt_s = self.physics_dt_s * self.substeps
+        self.num_actions = nu = base.nu
+        self._nq, self._nv = base.nq, base.nv
+        home = base.key("home")
+        self.home_qpos = base.key_qpos[home.id].copy()
+        self.home_joint_pos = self.home_qpos[7:].copy()
+        self._sensors = sensor_index(base)
+        self._pelvis = base.body(ROOT_BODY).id
+        self._kp, self._kd = base.actuator_gainprm[:, 0].copy(), -base.actuator_biasprm[:, 2].copy()
+        self._force_lo, self._force_hi = base.actuator_forcerange[:, 0].copy(), base.actuator_forcerange[:, 1].copy()
+        self.joint_lower_rad = base.jnt_range[base.actuator_trnid[:, 0], 0].copy()
+        """(nu,) lower joint limits, actuator order."""
+        self.joint_upper_rad = base.jnt_range[base.actuator_trnid[:, 0], 1].copy()
+        """(nu,) upper joint limits, actuator order."""
+        self._joint_lo, self._joint_hi = self.joint_lower_rad, self.joint_upper_rad  # older callers
+
+        self._rngs = term_rngs(cfg.seed)
+        rand = cfg.randomization
+        self.models = [copy.copy(base) for _ in range(n)]
+        self.params = sample_world_params(rand, base, n, self._rngs)
+        apply_world_params(rand, base, self.models, self.params)
+        self._feet = self.params.foot_geom_ids
+        self._pushes = PushScheduler(rand, n, self._rngs["push"])
+        self.stepper = RolloutStepper(self.models, cfg.num_threads, self.substeps)
+        self._scratch = mujoco.MjData(base)
+
+        nstate = mujoco.mj_stateSize(base, FULL_STATE)
+        self.state = np.zeros((n, nstate))
+        """(N, nstate) full physics state (time, qpos, qvel, ...); the next step starts here."""
+        self._state_prev = np.zeros((n, nstate))  # the instant the sensors describe
+        self.sensordata = np.zeros((n, base.nsensordata))
+        self._control = np.zeros((n, self.substeps, mujoco.mj_stateSize(base, CONTROL_SPEC)))
+        self.base_force_w = np.zeros((n, 3))
+        """(N, 3) constant external force on the pelvis (N), world frame."""
+        self.base_torque_w = np.zeros((n, 3))
+        """(N, 3) constant external torque on the pelvis (N m), world frame (reset-randomised)."""
+        self.last_targets = np.tile(self.home_joint_pos, (n, 1))
+        """(N, nu) absolute PD targets commanded in the last step (before calibration offsets)."""
+        self.failures = np.zeros(n, dtype=np.int64)
+        """(N,) failures per world since construction."""
+        self.failures_total = 0
+        self._frames: dict[str, np.ndarray] | None = None
+        self.reset(np.arange(n))
+
+    # -- state views -------------------------------------------------------------------------
+    @property
+    def time_s(self) -> np.ndarray:
+        """(N,) simulated time since each world's last reset."""
+        return self.state[:, 0]
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(N, nq) writable view; a write takes effect at the next step."""
+        return self.state[:, 1:1 + self._nq]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(N, nv) writable view (free joint: linear part world frame, angular part base frame)."""
+        return self.state[:, 1 + self._nq:1 + self._nq + self._nv]
+
+    @property
+    def rollout_control(self) -> np.ndarray:
+        """(N, substeps, ncontrol) controls of the last step: PD targets plus calibration offsets,
+        then the ``xfrc_applied`` rows holding the pelvis wrench (MuJoCo's ``mjSTATE_CTRL |
+        mjSTATE_XFRC_APPLIED`` layout)."""
+        return self._control
+
+    def _qvel_of(self, state: np.ndarray) -> np.ndarray:
+        return state[:, 1 + self._nq:1 + self._nq + self._nv]
+
+    # -- reset -------------------------------------------------------------------------------
+    def _world_ids(self, world_ids: object) -> np.ndarray:
+        ids = np.atleast_1d(np.asarray(world_ids))
+        if ids.dtype == bool:
+            ids = np.flatnonzero(ids)
+        if ids.ndim != 1 or (ids.size and not np.issubdtype(ids.dtype, np.integer)):
+            raise LwbcError(f"world ids must be a 1-D list of integers, got {world_ids!r}")
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs or len(np.unique(ids)) != ids.size):
+            raise LwbcError(f"world ids must be unique and in [0, {self.num_envs - 1}], got {ids.tolist()}")
+        return ids.astype(np.int64)
+
+    def reset(self, world_ids: object, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None,
+              refresh: bool = True) -> None:
+        """Reset worlds to home (with reset randomisation) or to a given (k, nq) / (k, nv) state.
+
+        Home resets scale the home joint angles, draw base velocities and lower the pelvis
+        until the lowest sole point touches the ground. Given states are kept as they are,
+        plus the base and joint velocity draws (the joint scale is defined on the home pose
+        only). Every reset draws a new base torque, restarts the push interval and the clock.
+        ``refresh=False`` skips rebuilding the state arrays (for callers that step right after).
+        """
+        ids = self._world_ids(world_ids)
+        k, nu = len(ids), self.num_actions
+        if k == 0:
+            return
+        home = qpos is None
+        draw = sample_reset(self.cfg.randomization, self._rngs, k, nu, home)
+        if home:
+            q = np.tile(self.home_qpos, (k, 1))
+            q[:, 7:] = np.clip(self.home_joint_pos * draw.joint_pos_scale, self._joint_lo, self._joint_hi)
+        else:
+            q = self._rows(qpos, k, self._nq, "qpos")
+        v = np.zeros((k, self._nv)) if qvel is None else self._rows(qvel, k, self._nv, "qvel").copy()
+        rot = quat_to_rotmat(q[:, 3:7] / np.linalg.norm(q[:, 3:7], axis=1, keepdims=True))
+        v[:, :3] += draw.base_lin_vel_w
+        v[:, 3:6] += to_base_frame(rot, draw.base_ang_vel_w)
+        v[:, 6:] += draw.joint_vel
+        self.state[ids] = 0.0
+        self.qpos[ids] = q
+        self.qvel[ids] = v
+        self.base_torque_w[ids] = draw.base_torque_w
+        self.base_force_w[ids] = 0.0
+        self._write_wrench(ids)
+        self.last_targets[ids] = self.home_joint_pos
+        self._control[ids, :, :nu] = (self.home_joint_pos + self.params.joint_offset_rad[ids])[:, None, :]
+        self._pushes.reset(ids)
+        self._forward(ids, place_on_ground=home)
+        if refresh:
+            self._refresh()
+
+    def _rows(self, value: np.ndarray, k: int, width: int, name: str) -> np.ndarray:
+        arr = np.asarray(value, dtype=np.float64)
+        arr = arr[None, :] if arr.ndim == 1 else arr
+        if arr.shape != (k, width):
+            raise LwbcError(f"{name} must be ({k}, {width}) for {k} worlds, got {np.shape(value)}")
+        return arr
+
+    def _forward(self, ids: np.ndarray, place_on_ground: bool) -> None:
+        """Sensors (and optionally ground placement) for freshly reset worlds, one world at a time."""
+        d = self._scratch
+        ctrl = self.last_targets + self.params.joint_offset_rad
+        for w in ids:
+            m = self.models[w]
+            mujoco.mj_setState(m, d, self.state[w], FULL_STATE)
+            if place_on_ground:
+                mujoco.mj_kinematics(m, d)
+                axis_z = np.abs(d.geom_xmat[self._feet, 8])  # capsule axis is the geom z axis
+                lowest = d.geom_xpos[self._feet, 2] - axis_z * m.geom_size[self._feet, 1] - m.geom_size[self._feet, 0]
+                self.state[w, 3] -= float(np.min(lowest))  # qpos[2]: pelvis height
+                mujoco.mj_setState(m, d, self.state[w], FULL_STATE)
+            d.ctrl[:] = ctrl[w]
+            d.xfrc_applied[:] = 0.0
+            d.xfrc_applied[self._pelvis, :3] = self.base_force_w[w]
+            d.xfrc_applied[self._pelvis, 3:] = self.base_torque_w[w]
+            mujoco.mj_forward(m, d)
+            self.sensordata[w] = d.sensordata
+        self._state_prev[ids] = self.state[ids]
+
+    def _write_wrench(self, ids: np.ndarray) -> None:
+        """Hold the external wrench on the pelvis in every substep's ``xfrc_applied``."""
+        nu = self.num_actions
+        start = nu + 6 * self._pelvis
+        self._control[ids, :, start:start + 3] = self.base_force_w[ids, None, :]
+        self._control[ids, :, start + 3:start + 6] = self.base_torque_w[ids, None, :]
+
+    def set_base_wrench(self, world_ids: object, force_w: np.ndarray, torque_w: np.ndarray) -> None:
+        """Hold a constant (k, 3) force and torque (world frame) on the pelvis until the next reset."""
+        ids = self._world_ids(world_ids)
+        self.base_force_w[ids] = self._rows(force_w, len(ids), 3, "force_w")
+        self.base_torque_w[ids] = self._rows(torque_w, len(ids), 3, "torque_w")
+        self._write_wrench(ids)
+
+    def push(self, world_ids: object, delta_vel_w: np.ndarray) -> None:
+        """Change the base linear velocity of the given worlds by (k, 3) ``delta_vel_w`` now."""
+        ids = self._world_ids(world_ids)
+        self.qvel[ids, :3] += self._rows(delta_vel_w, len(ids), 3, "delta_vel_w")
+        self._refresh()
+
+    # -- step --------------------------------------------------------------------------------
+    def step(self, targets_rad: np.ndarray) -> StepInfo:
+        """Hold (N, nu) absolute joint targets for one control step; reset failed worlds; push."""
+        n, nu = self.num_envs, self.num_actions
+        targets = np.asarray(targets_rad, dtype=np.float64)
+        if targets.shape != (n, nu):
+            raise LwbcError(f"targets must be ({n}, {nu}) absolute joint angles, got {targets.shape}")
+        if not np.isfinite(targets).all():
+            bad = np.flatnonzero(~np.isfinite(targets).all(axis=1))
+            raise LwbcError(f"targets contain NaN or Inf for worlds {bad[:10].tolist()}")
+        failed = np.zeros(n, dtype=bool)
+        broken = np.flatnonzero(~np.isfinite(self.state).all(axis=1))
+        if len(broken):
+            failed[broken] = True
+            self._fail(broken)
+
+        self._control[:, :, :nu] = (targets + self.params.joint_offset_rad)[:, None, :]
+        self.last_targets[:] = targets
+        t_end = self.state[:, 0] + (self.substeps - 0.5) * self.physics_dt_s
+        self.stepper.advance(self.state, self._control)
+        out = self.stepper.state_out
+        sens = self.stepper.sensor_out[:, -1]
+        # the sensors describe the state the last substep started from
+        self._state_prev[:] = out[:, -2] if self.substeps > 1 else self.state
+        self.state[:] = out[:, -1]
+        self.sensordata[:] = sens
+        # a MuJoCo warning stops the rollout early or resets the world's clock: time falls short
+        bad = (self.state[:, 0] < t_end) | ~np.isfinite(self.state).all(axis=1) | ~np.isfinite(sens).all(axis=1)
+        bad_ids = np.flatnonzero(bad)
+        if len(bad_ids):
+            failed[bad_ids] = True
+            self._fail(bad_ids)
+
+        due, delta = self._pushes.tick(self.dt_s)
+        pushed = np.zeros(n, dtype=bool)
+        push_delta = np.zeros((n, 3))
+        if len(due):
+            pushed[due] = True
+            push_delta[due] = delta
+            self.qvel[due, :3] += delta
+        self._refresh()
+        return StepInfo(failed=failed, failures_total=self.failures_total, pushed=pushed,
+                        push_delta_vel_w=push_delta)
+
+    def _fail(self, ids: np.ndarray) -> None:
+        self.failures[ids] += 1
+        self.failures_total += len(ids)
+        self.reset(ids, refresh=False)
+
+    # -- derived arrays ----------------------------------------------------------------------
+    def _refresh(self) -> None:
+        """Snapshot the cheap per-world arrays; the frame-dependent ones are rebuilt on demand.
+
+        All arrays describe the state as of the last step, reset or push (copies: later steps
+        do not change arrays already handed out).
+        """
+        self._frames = None
+        nq, nu, n = self._nq, self.num_actions, self.num_envs
+        qpos, qvel = self.qpos, self.qvel
+        prev_qpos, prev_qvel = self._state_prev[:, 1:1 + nq], self._qvel_of(self._state_prev)
+        self.base_pos_w = qpos[:, :3].copy()
+        """(N, 3) pelvis position, world frame."""
+        self.base_quat_w = qpos[:, 3:7].copy()
+        """(N, 4) pelvis orientation (w, x, y, z), base to world."""
+        self.base_lin_vel_w = qvel[:, :3].copy()
+        self.base_ang_vel_b = qvel[:, 3:6].copy()
+        self.joint_pos = qpos[:, 7:].copy()
+        """(N, nu) absolute joint angles."""
+        self.joint_pos_rel = self.joint_pos - self.home_joint_pos
+        self.joint_vel = qvel[:, 6:].copy()
+        self.joint_acc = (self.joint_vel - prev_qvel[:, 6:]) / self.physics_dt_s
+        """(N, nu) joint accelerations over the last physics step (0 right after a reset)."""
+        # position actuators: force = kp (ctrl - q) - kd qdot, clipped; evaluated like MuJoCo
+        # does in the last substep, from that substep's starting state
+        torque = self._kp * (self._control[:, -1, :nu] - prev_qpos[:, 7:]) - self._kd * prev_qvel[:, 6:]
+        self.actuator_torque = np.clip(torque, self._force_lo, self._force_hi)
+        """(N, nu) joint torques of the last substep (N m)."""
+        sd, si = self.sensordata, self._sensors
+        self.keypoint_pos_w = sd[:, si.keypoint_pos_w].reshape(n, -1, 3)
+        """(N, 7, 3) keypoint positions, world frame (at the sensor instant)."""
+        self.foot_lin_vel_w = sd[:, si.foot_lin_vel_w].reshape(n, 2, 3)
+        """(N, 2, 3) left/right foot keypoint velocities, world frame."""
+        self.foot_contact_force = sd[:, si.foot_contact_force].copy()
+        """(N, 2) left/right summed normal contact force under the soles (N)."""
+
+    def _frame_arrays(self) -> dict[str, np.ndarray]:
+        if self._frames is None:
+            rot = quat_to_rotmat(self.base_quat_w)
+            prev_qpos = self._state_prev[:, 1:1 + self._nq]
+            rot_prev = quat_to_rotmat(prev_qpos[:, 3:7])
+            self._frames = {
+                "rot_wb": rot,
+                "base_lin_vel_b": to_base_frame(rot, self.base_lin_vel_w),
+                "base_ang_vel_w": to_world_frame(rot, self.base_ang_vel_b),
+                "projected_gravity_b": projected_gravity(rot),
+                "keypoint_pos_b": to_base_frame(rot_prev, self.keypoint_pos_w - prev_qpos[:, None, :3]),
+            }
+        return self._frames
+
+    @property
+    def rot_wb(self) -> np.ndarray:
+        """(N, 3, 3) base-to-world rotation matrices."""
+        return self._frame_arrays()["rot_wb"]
+
+    @property
+    def base_lin_vel_b(self) -> np.ndarray:
+        """(N, 3) pelvis linear velocity, base frame."""
+        return self._frame_arrays()["base_lin_vel_b"]
+
+    @property
+    def base_ang_vel_w(self) -> np.ndarray:
+        """(N, 3) pelvis angular velocity, world frame."""
+        return self._frame_arrays()["base_ang_vel_w"]
+
+    @property
+    def projected_gravity_b(self) -> np.ndarray:
+        """(N, 3) gravity direction in the base frame ((0, 0, -1) when upright)."""
+        return self._frame_arrays()["projected_gravity_b"]
+
+    @property
+    def keypoint_pos_b(self) -> np.ndarray:
+        """(N, 7, 3) keypoints in the base frame of the sensor instant."""
+        return self._frame_arrays()["keypoint_pos_b"]
+
+    # -- exact resume ------------------------------------------------------------------------
+    _STATE_ARRAYS = ("state", "_state_prev", "sensordata", "_control", "base_force_w", "base_torque_w",
+                     "last_targets", "failures")
+
+    def get_state(self) -> tuple[dict[str, np.ndarray], str]:
+        """Everything that evolves while stepping: arrays, plus JSON (RNG states, counters).
+
+        Startup parameters are not included: the same ``SimCfg`` draws them again identically.
+        """
+        arrays = {name.lstrip("_"): getattr(self, name).copy() for name in self._STATE_ARRAYS}
+        arrays["push_time_left_s"] = self._pushes.time_left_s.copy()
+        meta = {"failures_total": self.failures_total, "num_envs": self.num_envs,
+                "rng": {t: g.bit_generator.state for t, g in self._rngs.items()}}
+        return arrays, json.dumps(meta)
+
+    def set_state(self, arrays: dict[str, np.ndarray], meta_json: str) -> None:
+        """Restore what :meth:`get_state` returned, on a simulator built from the same config."""
+        meta = json.loads(meta_json)
+        if meta.get("num_envs") != self.num_envs:
+            raise LwbcError(f"saved simulator state has {meta.get('num_envs')} worlds, this one {self.num_envs}")
+        for name in self._STATE_ARRAYS:
+            key = name.lstrip("_")
+            target = getattr(self, name)
+            value = np.asarray(arrays[key]) if key in arrays else None
+            if value is None or value.shape != target.shape:
+                raise LwbcError(f"saved simulator state: {key!r} missing or not of shape {target.shape}")
+            target[...] = value
+        self._pushes.time_left_s[:] = arrays["push_time_left_s"]
+        self.failures_total = int(meta["failures_total"])
+        for t, g in self._rngs.items():
+            g.bit_generator.state = meta["rng"][t]
+        self._refresh()
+
+    # -- observations ------------------------------------------------------------------------
+    def _last_action(self, last_action: np.ndarray | None) -> np.ndarray:
+        return self.last_targets - self.home_joint_pos if last_action is None else np.asarray(last_action)
+
+    def proprio_obs(self, last_action: np.ndarray | None = None) -> np.ndarray:
+        """Student observation o_t (N, 90); ``last_action`` defaults to the last targets minus home."""
+        return build_proprio_obs(self.joint_pos_rel, self.joint_vel, self.base_lin_vel_b,
+                                 self.base_ang_vel_b, self.projected_gravity_b, self._last_action(last_action))
+
+    def privileged_obs(self) -> np.ndarray:
+        """Simulation-only facts (N, 64): material, armature, link masses, pelvis wrench (base frame)."""
+        p = self.params
+        return build_privileged_obs(p.static_friction, p.dynamic_friction, p.restitution, p.armature,
+                                    p.link_mass_kg, to_base_frame(self.rot_wb, self.base_force_w),
+                                    to_base_frame(self.rot_wb, self.base_torque_w))
+
+    def teacher_state(self, last_action: np.ndarray | None = None) -> np.ndarray:
+        """Teacher robot state s_t (N, 175), privileged block included."""
+        return build_teacher_state(self.base_lin_vel_b, self.base_ang_vel_b, self.projected_gravity_b,
+                                   self.keypoint_pos_b, self.joint_pos_rel, self.joint_vel,
+                                   self._last_action(last_action), self.privileged_obs())
+
+    def close(self) -> None:
+        """Stop the worker threads."""
+        self.stepper.close()
+
+    def __enter__(self) -> BatchedSim:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = ["BatchedSim", "RolloutStepper", "SimCfg", "StepInfo", "available_cores", "make_sim_cfg"]
