@@ -1,0 +1,45 @@
+"""PPO teacher training on tiny clips: iterations run, checkpoints resume exactly, symmetry hooks."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
+from lwbc.train.vecenv import mirror_augmentation
+
+
+def _cfg():
+    return make_teacher_train_cfg(num_envs=4, seed=0, randomize=True, num_steps_per_env=8,
+                                  save_interval=2, num_mini_batches=2, num_learning_epochs=1)
+
+
+def test_two_iterations_then_resume_equals_an_uninterrupted_run(tiny_clips, tmp_path) -> None:
+    """Exact resume: 2 + 2 iterations from a checkpoint give the same weights as 4 in one go."""
+    a = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "a", "tiny")
+    a.train(4, progress=False)
+    weights_a = a.runner.alg.actor.state_dict()
+    a.close()
+
+    b = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "b", "tiny")
+    b.train(2, progress=False)
+    b.close()
+    c = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "b", "tiny")
+    c.load(c.latest_checkpoint())
+    assert c.iteration == 2
+    c.train(4, progress=False)
+    for key, value in c.runner.alg.actor.state_dict().items():
+        assert torch.equal(value, weights_a[key]), key
+    assert len(c.history) == 4 and "Reward/keypoint_tracking" in c.history[-1]
+    c.close()
+
+
+def test_mirror_augmentation_doubles_the_batch_and_is_an_involution() -> None:
+    """rsl-rl's symmetry extension gets [original; mirrored] and mirroring twice returns the input."""
+    obs = TensorDict({"policy": torch.randn(5, 316)}, batch_size=[5])
+    act = torch.randn(5, 27)
+    aug_obs, aug_act = mirror_augmentation(obs=obs, actions=act)
+    assert aug_obs["policy"].shape == (10, 316) and aug_act.shape == (10, 27)
+    twice_obs, twice_act = mirror_augmentation(obs=TensorDict({"policy": aug_obs["policy"][5:]}, batch_size=[5]),
+                                               actions=aug_act[5:])
+    assert torch.allclose(twice_obs["policy"][5:], obs["policy"]) and torch.allclose(twice_act[5:], act)
