@@ -51,7 +51,8 @@ def _motion_build(args: argparse.Namespace) -> int:
     from lwbc.motion.build import run_motion_build
 
     return run_motion_build(source=args.source, path=args.path, out=args.out, manifest=args.manifest,
-                            num_dof=args.dof, fps=args.fps, as_json=args.json)
+                            num_dof=args.dof, fps=args.fps, as_json=args.json, clips=args.clips,
+                            max_clips=args.max_clips)
 
 
 def _motion_info(args: argparse.Namespace) -> int:
@@ -94,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, help="output motion library file (.npz)")
     b.add_argument("--dof", type=int, default=27, choices=(27, 29), help="robot joints to retarget to")
     b.add_argument("--fps", type=float, default=None, help="[bvh] override the file's frame rate")
+    b.add_argument("--clips", default=None, help="comma-separated clip names to build (default: all)")
+    b.add_argument("--max-clips", type=int, default=None, help="build at most this many clips")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(handler=_motion_build)
     i = msub.add_parser("info", help="print a motion library's clips")

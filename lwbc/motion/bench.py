@@ -1,0 +1,130 @@
+"""``lwbc bench retarget``: retargeting throughput and quality on a fixed set of clips.
+
+The set is the built-in motion library plus, when ``../shared/data/cmu`` (relative to the
+repository root) exists, the CMU clips of its manifest. Throughput is measured on one core:
+MuJoCo runs single-threaded and the retargeter pins BLAS to one thread, so ``frames_per_s``
+is output frames (at 50 fps) per second of retargeting wall time, loading excluded.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lwbc.errors import LwbcError
+from lwbc.motion.build import RETARGET_ERRORS, Failure
+from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
+from lwbc.motion.skeleton import HumanMotion
+
+CMU_RELATIVE = Path("..") / "shared" / "data" / "cmu"
+"""The CMU clips, relative to the repository root (never part of the repository)."""
+
+
+def repo_root() -> Path:
+    """The checkout holding the ``lwbc`` package."""
+    return Path(__file__).resolve().parents[2]
+
+
+def cmu_folder() -> Path | None:
+    """The shared CMU folder if it exists (with its manifest), else None."""
+    folder = (repo_root() / CMU_RELATIVE).resolve()
+    return folder if (folder / "manifest.json").is_file() else None
+
+
+def benchmark_sources(include_cmu: bool = True) -> tuple[dict[str, list[HumanMotion]], list[Failure]]:
+    """The motions of each benchmark source, and the files that failed to load."""
+    sources: dict[str, list[HumanMotion]] = {}
+    failures: list[Failure] = []
+    try:
+        from lwbc.motion.builtin import builtin_motions
+    except ImportError as error:
+        failures.append(Failure("builtin", "load", f"the built-in motion library is unavailable ({error})"))
+    else:
+        sources["builtin"] = list(builtin_motions())
+    folder = cmu_folder() if include_cmu else None
+    if folder is not None:
+        from lwbc.motion.bvh import load_bvh_folder
+
+        result = load_bvh_folder(folder, folder / "manifest.json")
+        sources["cmu"] = list(result.motions)
+        failures += [Failure(str(f), "load", msg) for f, msg in result.failures]
+    return sources, failures
+
+
+def _aggregate(rows: list[dict]) -> dict:
+    """Frame-weighted errors, totals and throughput of a list of per-clip rows."""
+    if not rows:
+        return {"num_clips": 0, "num_frames": 0}
+    frames = np.array([r["num_frames"] for r in rows], dtype=np.float64)
+    stance = np.array([r["stance_pairs"] for r in rows], dtype=np.float64)
+    slide = np.array([r["mean_foot_slide_m_per_s"] for r in rows])
+    seconds = sum(r["retarget_s"] for r in rows)
+    return {
+        "num_clips": len(rows), "num_frames": int(frames.sum()),
+        "frames_per_s": float(frames.sum() / seconds),
+        "mean_keypoint_err_m": float(np.sum(frames * [r["mean_keypoint_err_m"] for r in rows]) / frames.sum()),
+        "max_keypoint_err_m": float(max(r["max_keypoint_err_m"] for r in rows)),
+        "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in rows)),
+        "mean_foot_slide_m_per_s": float(np.sum(stance * slide) / stance.sum()) if stance.sum() else 0.0,
+        "max_penetration_m": float(max(r["max_penetration_m"] for r in rows)),
+        "retarget_s": float(seconds),
+    }
+
+
+def bench_retarget(include_cmu: bool = True, num_dof: int = 27) -> dict:
+    """Retarget the benchmark set and return the summary (see module notes)."""
+    sources, failures = benchmark_sources(include_cmu)
+    retargeter = G1Retargeter(make_retarget_cfg(num_dof))
+    rows: list[dict] = []
+    for source, motions in sources.items():
+        for motion in motions:
+            start = time.perf_counter()
+            try:
+                stats = retargeter.retarget(motion).stats
+            except RETARGET_ERRORS as error:
+                failures.append(Failure(motion.name, "retarget", str(error)))
+                continue
+            seconds = time.perf_counter() - start
+            rows.append({
+                "name": motion.name, "source": source, "num_frames": stats["num_frames"],
+                "retarget_s": seconds, "frames_per_s": stats["num_frames"] / seconds,
+                "iterations": stats["iterations"],
+                "stance_pairs": int(round(stats["stance_fraction"] * 2 * (stats["num_frames"] - 1))),
+                **{k: stats[k] for k in ("mean_keypoint_err_m", "max_keypoint_err_m", "joint_limit_violations",
+                                         "mean_foot_slide_m_per_s", "max_penetration_m")},
+            })
+    if not rows:
+        raise LwbcError("no benchmark clip could be retargeted")
+    return {
+        **_aggregate(rows),
+        "threads": 1, "num_dof": num_dof, "cpu": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(), "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        "sources": {s: _aggregate([r for r in rows if r["source"] == s]) for s in sources},
+        "clips": rows, "failures": [f.as_dict() for f in failures],
+    }
+
+
+def run_bench_retarget(as_json: bool = False, include_cmu: bool = True) -> int:
+    """Entry point of ``lwbc bench retarget``."""
+    from lwbc.cli import print_json
+
+    print("retargeting the benchmark set (single-threaded)...", file=sys.stderr)
+    summary = bench_retarget(include_cmu)
+    if as_json:
+        print_json(summary)
+        return 0
+    for source, agg in summary["sources"].items():
+        print(f"{source:8s} {agg['num_clips']:3d} clips {agg['num_frames']:6d} frames "
+              f"{agg['frames_per_s']:7.0f} frames/s  mean kp err {agg['mean_keypoint_err_m'] * 100:.2f} cm  "
+              f"max {agg['max_keypoint_err_m'] * 100:.1f} cm  slide {agg['mean_foot_slide_m_per_s']:.3f} m/s  "
+              f"limit violations {agg['joint_limit_violations']}")
+    print(f"total    {summary['num_clips']:3d} clips {summary['num_frames']:6d} frames "
+          f"{summary['frames_per_s']:7.0f} frames/s  mean kp err {summary['mean_keypoint_err_m'] * 100:.2f} cm")
+    for f in summary["failures"]:
+        print(f"lwbc: skipped {f['clip']} ({f['stage']} failed): {f['error']}", file=sys.stderr)
+    return 0

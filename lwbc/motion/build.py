@@ -1,0 +1,220 @@
+"""``lwbc motion build`` and ``lwbc motion info``: human motion in, versioned G1 motion library out.
+
+A clip that fails to load or to retarget is reported with its name and skipped; the library is
+still written from the others (exit status 0, failures listed on stderr and in the JSON).
+Only when no clip at all survives is nothing written (exit status 2).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from lwbc.errors import LwbcError, choices_message
+from lwbc.motion.library import MotionClip, MotionLibrary, load_motion_library
+from lwbc.motion.retarget import G1Retargeter, RetargetCfg, RetargetResult, make_retarget_cfg
+from lwbc.motion.skeleton import HumanMotion
+from lwbc.robot.joints import KEYPOINT_NAMES
+
+SOURCES: tuple[str, ...] = ("builtin", "bvh", "humanml3d")
+RETARGET_ERRORS = (LwbcError, ValueError, FloatingPointError, np.linalg.LinAlgError)
+"""What a single clip's retargeting may raise without stopping the build (bad data, not bugs)."""
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A clip that did not make it into the library."""
+
+    clip: str
+    stage: str
+    """"load" or "retarget"."""
+    error: str
+
+    def as_dict(self) -> dict:
+        """JSON-ready form."""
+        return {"clip": self.clip, "stage": self.stage, "error": self.error}
+
+
+def load_source(source: str, path: str | None, manifest: str | None = None,
+                fps: float | None = None) -> tuple[list[HumanMotion], list[Failure]]:
+    """Load human motions from one of :data:`SOURCES`; per-file failures are returned, not raised."""
+    if source not in SOURCES:
+        raise LwbcError(choices_message("motion source", source, SOURCES))
+    if source != "bvh" and (manifest is not None or fps is not None):
+        raise LwbcError("--manifest and --fps apply to --source bvh only")
+    if source == "builtin":
+        if path is not None:
+            raise LwbcError(f"--source builtin takes no folder (got {path!r})")
+        from lwbc.motion.builtin import builtin_motions
+
+        return list(builtin_motions()), []
+    if path is None:
+        raise LwbcError(f"--source {source} needs a folder: lwbc motion build --source {source} DIR --out FILE")
+    if source == "bvh":
+        from lwbc.motion.bvh import load_bvh_folder
+
+        result = load_bvh_folder(path, manifest, fps=fps)
+    else:
+        from lwbc.motion.humanml3d import load_humanml3d
+
+        result = load_humanml3d(path)
+    return list(result.motions), [Failure(str(f), "load", msg) for f, msg in result.failures]
+
+
+def select_motions(motions: Sequence[HumanMotion], clips: str | None, max_clips: int | None) -> list[HumanMotion]:
+    """Keep the comma-separated ``clips`` (in the given order) and at most ``max_clips`` motions."""
+    chosen = list(motions)
+    if clips:
+        by_name = {m.name: m for m in motions}
+        wanted = [c.strip() for c in clips.split(",") if c.strip()]
+        unknown = [c for c in wanted if c not in by_name]
+        if unknown:
+            raise LwbcError(choices_message("clip", unknown[0], sorted(by_name)))
+        chosen = [by_name[c] for c in wanted]
+    if max_clips is not None:
+        if max_clips < 1:
+            raise LwbcError(f"--max-clips must be at least 1, got {max_clips}")
+        chosen = chosen[:max_clips]
+    return chosen
+
+
+def angular_velocity_w(quat_wxyz: np.ndarray, fps: float) -> np.ndarray:
+    """World-frame angular velocity (T, 3) of a quaternion trajectory by central differences."""
+    rot = Rotation.from_quat(quat_wxyz, scalar_first=True)
+    num = len(quat_wxyz)
+    ahead, behind = np.minimum(np.arange(num) + 1, num - 1), np.maximum(np.arange(num) - 1, 0)
+    steps = (ahead - behind).astype(np.float64)
+    return (rot[ahead] * rot[behind].inv()).as_rotvec() * (fps / steps)[:, None]
+
+
+def clip_from_result(motion: HumanMotion, result: RetargetResult) -> MotionClip:
+    """Library clip of a retargeted motion: poses, finite-difference velocities, keypoints."""
+    qpos, dt_s = result.qpos, 1.0 / result.fps
+    root_pos, quat = qpos[:, :3], qpos[:, 3:7]
+    rot_wb = Rotation.from_quat(quat, scalar_first=True).as_matrix()
+    kp_w = result.keypoints_pos_w
+    kp_b = np.einsum("tji,tkj->tki", rot_wb, kp_w - root_pos[:, None, :])
+    source = {**motion.source, "source_fps": motion.fps, "source_frames": motion.num_frames}
+    return MotionClip(
+        name=motion.name, captions=tuple(motion.captions), difficulty=motion.difficulty, fps=result.fps,
+        root_pos_w=root_pos, root_quat_wxyz=quat, root_lin_vel_w=np.gradient(root_pos, dt_s, axis=0),
+        root_ang_vel_w=angular_velocity_w(quat, result.fps), joint_pos=qpos[:, 7:],
+        joint_vel=np.gradient(qpos[:, 7:], dt_s, axis=0), keypoints_pos_w=kp_w, keypoints_pos_b=kp_b,
+        source=source, stats=result.stats,
+    )
+
+
+def retarget_motions(motions: Iterable[HumanMotion], retargeter: G1Retargeter,
+                     progress: bool = True) -> tuple[list[MotionClip], list[Failure]]:
+    """Retarget each motion; a clip whose retargeting fails is recorded and skipped."""
+    from tqdm import tqdm
+
+    clips, failures = [], []
+    motions = list(motions)
+    bar = tqdm(motions, desc="retarget", unit="clip", file=sys.stderr, disable=not progress, leave=False)
+    for motion in bar:
+        bar.set_postfix_str(motion.name)
+        try:
+            clips.append(clip_from_result(motion, retargeter.retarget(motion)))
+        except RETARGET_ERRORS as error:
+            failures.append(Failure(motion.name, "retarget", str(error)))
+    bar.close()
+    return clips, failures
+
+
+def build_motion_library(motions: Iterable[HumanMotion], cfg: RetargetCfg | None = None,
+                         build_config: dict | None = None,
+                         progress: bool = True) -> tuple[MotionLibrary | None, list[Failure]]:
+    """Retarget motions into a :class:`MotionLibrary` (None when every clip failed)."""
+    cfg = cfg or make_retarget_cfg()
+    retargeter = G1Retargeter(cfg)
+    clips, failures = retarget_motions(motions, retargeter, progress)
+    if not clips:
+        return None, failures
+    config = {"retarget": asdict(cfg), **(build_config or {})}
+    return MotionLibrary(num_dof=cfg.num_dof, joint_names=retargeter.joint_names, keypoint_names=KEYPOINT_NAMES,
+                         fps=cfg.fps, clips=tuple(clips), build_config=config), failures
+
+
+def _frame_weighted(clips: Sequence[MotionClip], key: str) -> float:
+    frames = np.array([c.num_frames for c in clips], dtype=np.float64)
+    return float(np.sum(frames * [c.stats[key] for c in clips]) / frames.sum())
+
+
+def run_motion_build(source: str, path: str | None, out: str, manifest: str | None = None, num_dof: int = 27,
+                     fps: float | None = None, as_json: bool = False, clips: str | None = None,
+                     max_clips: int | None = None) -> int:
+    """Entry point of ``lwbc motion build``."""
+    from lwbc import __version__ as lwbc_version
+    from lwbc.cli import print_json
+
+    motions, failures = load_source(source, path, manifest, fps)
+    motions = select_motions(motions, clips, max_clips)
+    start = time.perf_counter()
+    config = {"source": source, "path": path, "manifest": manifest, "fps_override": fps,
+              "lwbc_version": lwbc_version, "load_failures": [f.as_dict() for f in failures]}
+    library, retarget_failures = build_motion_library(motions, make_retarget_cfg(num_dof), config)
+    failures += retarget_failures
+    wall_s = time.perf_counter() - start
+    for f in failures:
+        print(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}", file=sys.stderr)
+    if library is None:
+        raise LwbcError(f"no clip could be retargeted ({len(failures)} failures; first: "
+                        f"{failures[0].clip}: {failures[0].error})" if failures else "the source holds no motions")
+    written = library.save(out)
+    frames = sum(c.num_frames for c in library.clips)
+    summary = {
+        "out": str(written), "format_version": library.format_version, "num_dof": library.num_dof,
+        "num_clips": len(library), "num_frames": frames, "duration_s": sum(c.duration_s for c in library.clips),
+        "mean_keypoint_err_m": _frame_weighted(library.clips, "mean_keypoint_err_m"),
+        "max_keypoint_err_m": max(c.stats["max_keypoint_err_m"] for c in library.clips),
+        "joint_limit_violations": sum(c.stats["joint_limit_violations"] for c in library.clips),
+        "frames_per_s": frames / wall_s, "wall_s": wall_s, "failures": [f.as_dict() for f in failures],
+    }
+    if as_json:
+        print_json(summary)
+    else:
+        print(f"wrote {written}: {summary['num_clips']} clips, {frames} frames ({summary['duration_s']:.1f} s), "
+              f"mean keypoint error {summary['mean_keypoint_err_m'] * 100:.2f} cm, "
+              f"{len(failures)} skipped")
+    return 0
+
+
+def library_table(library: MotionLibrary, caption_chars: int = 60) -> str:
+    """One row per clip: name, frames, duration, difficulty, mean keypoint error, captions."""
+    import pandas as pd
+
+    rows = [{"clip": c.name, "frames": c.num_frames, "duration_s": round(c.duration_s, 2),
+             "difficulty": c.difficulty,
+             "mean_kp_err_cm": round(100.0 * c.stats.get("mean_keypoint_err_m", float("nan")), 2),
+             "captions": " | ".join(c.captions)[:caption_chars]} for c in library.clips]
+    return pd.DataFrame(rows, columns=["clip", "frames", "duration_s", "difficulty", "mean_kp_err_cm",
+                                       "captions"]).to_string(index=False)
+
+
+def run_motion_info(path: str, as_json: bool = False) -> int:
+    """Entry point of ``lwbc motion info``."""
+    from lwbc.cli import print_json
+
+    library = load_motion_library(path)
+    duration = sum(c.duration_s for c in library.clips)
+    if as_json:
+        print_json({
+            "path": str(Path(path)), "format_version": library.format_version, "num_dof": library.num_dof,
+            "fps": library.fps, "num_clips": len(library), "num_frames": sum(c.num_frames for c in library.clips),
+            "duration_s": duration,
+            "clips": [{"name": c.name, "num_frames": c.num_frames, "duration_s": c.duration_s,
+                       "captions": list(c.captions), "difficulty": c.difficulty,
+                       "mean_keypoint_err_m": c.stats.get("mean_keypoint_err_m")} for c in library.clips],
+        })
+        return 0
+    print(f"{path}: motion library v{library.format_version}, {library.num_dof} DoF, {library.fps:g} fps, "
+          f"{len(library)} clips, {duration:.1f} s")
+    print(library_table(library))
+    return 0

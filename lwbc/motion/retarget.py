@@ -1,0 +1,530 @@
+"""Whole-sequence Levenberg-Marquardt retargeting of a human motion to the G1.
+
+The unknowns are q_1..q_T, each the robot's full configuration: base position, base orientation
+and the 27 (or 29) joint angles. Steps live in MuJoCo's tangent space (nv per frame): world-frame
+base translation, a rotation-vector increment composed on the right of the current base
+orientation (local frame, as ``mj_integratePos`` does) and joint-angle increments.
+
+Cost (the paper's appendix, with per-target weights):
+
+    sum_t  sum_k w_k ||x_k(q_t) - x*_k,t||^2                       positions (10 targets)
+         + sum_k w_ori,k ||W_k,t log(R_k(q_t) R*_k,t^T)||^2         orientations (6 targets)
+         + w_smooth sum_t ||q_{t+1} (-) q_t||^2                      smoothness
+
+W is the identity except on the hands, where it down-weights the twist about the forearm when the
+human arm is straight (the twist is unobservable then). Each LM step solves
+
+    (J^T J + lambda I + w_smooth S^T S) dq = -(J^T f + w_smooth S^T d)
+
+where J^T J is block-diagonal (one nv x nv block per frame) and S^T S couples neighbouring frames
+only through -I blocks, so the system is banded with half-bandwidth nv and is solved with
+``scipy.linalg.solveh_banded`` (a banded Cholesky), never densely. Joint angles are clipped to
+their limits after each step, and joints already pressed against a limit by the gradient are held
+fixed for the step (otherwise the clipped step disagrees with the LM model and gets rejected);
+lambda shrinks after an accepted step and grows after a rejected one. Position and rotation
+Jacobians come from ``mj_jacSite`` on one MjData, frame by frame (``mj_kinematics`` +
+``mj_comPos``); everything else is vectorised over frames.
+
+Position targets (weights): the 7 tracked keypoints (1.0), the pelvis origin (1.0) and the knees
+(0.5, they fix the leg plane that feet alone leave free). Orientation targets: pelvis and torso
+(0.05), feet (0.1), hands (0.02). The solve starts from the pelvis target pose with the joints at
+the home pose. After the solve the base is lifted by any remaining sole penetration (millimetres).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+from scipy.linalg import solveh_banded
+from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
+
+from lwbc.errors import LwbcError
+from lwbc.motion.scaling import (
+    ORI_TARGETS, POS_TARGETS, RetargetTargets, make_targets, measure_robot_skeleton, resample,
+)
+from lwbc.motion.skeleton import HumanMotion
+from lwbc.robot.g1 import build_g1_spec, make_g1_cfg
+from lwbc.robot.joints import KEYPOINT_NAMES
+
+SITE_OF_TARGET: dict[str, str] = {
+    **{k: f"kp_{k}" for k in KEYPOINT_NAMES},
+    "pelvis": "rt_pelvis", "left_knee": "rt_left_knee", "right_knee": "rt_right_knee",
+}
+"""The model site each target is matched to (``rt_*`` sites are added for retargeting only)."""
+
+
+@dataclass(frozen=True)
+class RetargetCfg:
+    """Weights and solver settings of the retargeting."""
+
+    num_dof: int = 27
+    """Robot joints retargeted to: 27 (paper) or 29."""
+    fps: float = 50.0
+    """Output frame rate; the human motion is resampled to it (cubic spline) before solving."""
+    w_keypoint: float = 1.0
+    """Weight of the 7 tracked keypoints' position residuals."""
+    w_pelvis: float = 1.0
+    """Weight of the pelvis origin's position residual."""
+    w_knee: float = 0.5
+    """Weight of the knees' position residuals (they fix the leg plane the feet alone leave free)."""
+    w_ori_pelvis: float = 0.05
+    """w_ori of the pelvis orientation (rad^-2 relative to m^-2 of the positions)."""
+    w_ori_torso: float = 0.05
+    """w_ori of the torso orientation."""
+    w_ori_foot: float = 0.1
+    """w_ori of each foot (heading, pitch, and no roll so stance feet lie flat)."""
+    w_ori_hand: float = 0.02
+    """w_ori of each hand (forearm direction and, for bent arms, the twist)."""
+    w_smooth: float = 0.02
+    """Weight of the first-difference smoothness term between consecutive frames."""
+    max_iterations: int = 12
+    """LM iterations at most (each one Jacobian evaluation)."""
+    rel_tol: float = 1e-3
+    """Stop when an accepted step lowers the cost by less than this fraction."""
+    lambda_init: float = 1e-2
+    lambda_down: float = 0.3
+    lambda_up: float = 8.0
+    lambda_min: float = 1e-7
+    lambda_max: float = 1e4
+    """Above this damping a step is given up as not improving (the solve has converged)."""
+    floor_window_s: float = 1.0
+    """Sliding window of the floor estimate (longer than any flight phase to keep)."""
+    floor_smooth_s: float = 0.2
+    """Gaussian smoothing (standard deviation) of the floor estimate."""
+    contact_height_m: float = 0.02
+    """A sole point below this height counts as touching the floor (foot-slide statistic)."""
+
+    def __post_init__(self) -> None:
+        if self.num_dof not in (27, 29):
+            raise LwbcError(f"num_dof must be 27 or 29, got {self.num_dof}")
+        if not self.fps > 0:
+            raise LwbcError(f"fps must be positive, got {self.fps}")
+        weights = [self.w_keypoint, self.w_pelvis, self.w_knee, self.w_ori_pelvis, self.w_ori_torso,
+                   self.w_ori_foot, self.w_ori_hand, self.w_smooth]
+        if min(weights) < 0:
+            raise LwbcError("retargeting weights must be non-negative")
+        if self.max_iterations < 1:
+            raise LwbcError(f"max_iterations must be at least 1, got {self.max_iterations}")
+        if not (0 < self.lambda_down < 1 < self.lambda_up) or not (0 < self.lambda_init <= self.lambda_max):
+            raise LwbcError("need 0 < lambda_down < 1 < lambda_up and 0 < lambda_init <= lambda_max")
+        if self.floor_window_s < 0 or self.floor_smooth_s < 0:
+            raise LwbcError("floor_window_s and floor_smooth_s must be non-negative")
+
+
+def make_retarget_cfg(num_dof: int = 27, **overrides: object) -> RetargetCfg:
+    """Return the default retargeting configuration, optionally with fields replaced."""
+    return RetargetCfg(num_dof=num_dof, **overrides)  # type: ignore[arg-type]
+
+
+def build_retarget_model(num_dof: int = 27) -> mujoco.MjModel:
+    """The G1 model plus the ``rt_*`` sites the extra position targets need (no visuals)."""
+    spec = build_g1_spec(make_g1_cfg(num_dof, visuals=False))
+    spec.body("pelvis").add_site(name="rt_pelvis", pos=[0, 0, 0])
+    for side in ("left", "right"):
+        spec.body(f"{side}_knee_link").add_site(name=f"rt_{side}_knee", pos=[0, 0, 0])
+    spec.compiler.fusestatic = True
+    return spec.compile()
+
+
+# --- SO(3) and configuration-space helpers ----------------------------------------------------
+
+def so3_log(rot: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3)."""
+    flat = rot.reshape(-1, 3, 3)
+    return Rotation.from_matrix(flat).as_rotvec().reshape(rot.shape[:-2] + (3,))
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (..., 3, 3) of vectors (..., 3)."""
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def so3_left_jacobian_inv(phi: np.ndarray) -> np.ndarray:
+    """Inverse left Jacobian of SO(3): log(exp(d) exp(phi)) = phi + J_l^-1(phi) d + O(d^2)."""
+    theta = np.linalg.norm(phi, axis=-1)[..., None, None]
+    small = theta < 1e-4
+    t = np.where(small, 1.0, theta)
+    coef = np.where(small, 1.0 / 12.0, 1.0 / t**2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t)))
+    k = skew(phi)
+    return np.eye(3) - 0.5 * k + coef * (k @ k)
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, v1, w2, v2 = a[..., :1], a[..., 1:], b[..., :1], b[..., 1:]
+    return np.concatenate([w1 * w2 - np.sum(v1 * v2, -1, keepdims=True),
+                           w1 * v2 + w2 * v1 + np.cross(v1, v2)], axis=-1)
+
+
+def _quat_exp(v: np.ndarray) -> np.ndarray:
+    theta = np.linalg.norm(v, axis=-1, keepdims=True)
+    sinc = np.where(theta < 1e-9, 0.5, np.sin(0.5 * theta) / np.maximum(theta, 1e-12))
+    return np.concatenate([np.cos(0.5 * theta), sinc * v], axis=-1)
+
+
+def _quat_log(q: np.ndarray) -> np.ndarray:
+    q = np.where(q[..., :1] < 0, -q, q)
+    n = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(n, q[..., :1])
+    return np.where(n < 1e-12, 2.0 * q[..., 1:], angle * q[..., 1:] / np.maximum(n, 1e-12))
+
+
+def integrate_qpos(qpos: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """q (+) dq for (T, nq) configurations and (T, nv) tangent steps (MuJoCo's convention)."""
+    out = qpos.copy()
+    out[:, :3] += dq[:, :3]
+    quat = _quat_mul(qpos[:, 3:7], _quat_exp(dq[:, 3:6]))
+    out[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    out[:, 7:] += dq[:, 6:]
+    return out
+
+
+def difference_qpos(qpos: np.ndarray) -> np.ndarray:
+    """Tangent differences q_{t+1} (-) q_t, shape (T-1, nv)."""
+    conj = qpos[:-1, 3:7] * np.array([1.0, -1.0, -1.0, -1.0])
+    rel = _quat_mul(conj, qpos[1:, 3:7])
+    return np.concatenate([np.diff(qpos[:, :3], axis=0), _quat_log(rel), np.diff(qpos[:, 7:], axis=0)], axis=1)
+
+
+# --- the banded normal equations ---------------------------------------------------------------
+
+class SmoothedNormalSolver:
+    """Solves (blockdiag(blocks) + damping I + w_smooth S^T S) x = rhs for one sequence length.
+
+    ``blocks`` is (T, n, n) symmetric positive semi-definite, ``rhs`` (T, n); S is the
+    first-difference matrix [-I I; -I I; ...], so the matrix is banded with half-bandwidth n
+    (the coupling blocks are -w I) and a banded Cholesky (LAPACK pbsv) solves it in O(T n^3).
+    ``fixed`` (T, n) marks unknowns held at zero (joints pressed against a limit): their rows and
+    columns are removed, so the other unknowns see them as constants.
+    """
+
+    def __init__(self, num: int, n: int, w_smooth: float) -> None:
+        self.num, self.n, self.w_smooth = num, n, w_smooth
+        # Each block sits in the top half of a zero-padded (2n, n) slab, so one strided view
+        # reads the lower band, ab[k, t n + j] = A_t[j + k, j], without a scatter: rows past the
+        # block land in the padding, which stays zero across solves.
+        self._slab = np.zeros((num, 2 * n, n))
+        self._count = _smooth_diag_count(num)[:, None] * w_smooth
+
+    def solve(self, blocks: np.ndarray, rhs: np.ndarray, damping: float = 0.0,
+              fixed: np.ndarray | None = None) -> np.ndarray:
+        """The solution x, shape (T, n)."""
+        num, n = self.num, self.n
+        diag = self._slab[:, :n]
+        diag[...] = blocks
+        idx = np.arange(n)
+        diag[:, idx, idx] += damping + self._count
+        if fixed is not None and fixed.any():
+            t_idx, i_idx = np.nonzero(fixed)
+            diag[t_idx, i_idx, :] = 0.0
+            diag[t_idx, :, i_idx] = 0.0
+            diag[t_idx, i_idx, i_idx] = 1.0
+            rhs = np.where(fixed, 0.0, rhs)
+        st = self._slab.strides
+        band = np.lib.stride_tricks.as_strided(self._slab, shape=(n + 1, num, n),
+                                               strides=(st[1], st[0], st[1] + st[2]))
+        ab = band.reshape(n + 1, num * n)
+        coupling = np.full((num, n), -self.w_smooth)
+        coupling[-1] = 0.0
+        if fixed is not None:
+            coupling[:-1][fixed[:-1] | fixed[1:]] = 0.0
+        ab[n] = coupling.reshape(-1)
+        try:
+            sol = solveh_banded(ab, rhs.reshape(-1), lower=True, check_finite=False)
+        except np.linalg.LinAlgError as error:
+            raise LwbcError(f"retargeting normal equations are not positive definite ({error})") from None
+        return sol.reshape(num, n)
+
+
+def solve_smoothed_normal_equations(blocks: np.ndarray, w_smooth: float, rhs: np.ndarray,
+                                    fixed: np.ndarray | None = None) -> np.ndarray:
+    """One-off :class:`SmoothedNormalSolver` solve (no damping)."""
+    return SmoothedNormalSolver(blocks.shape[0], blocks.shape[1], w_smooth).solve(blocks, rhs, fixed=fixed)
+
+
+def _smooth_diag_count(num: int) -> np.ndarray:
+    """Diagonal of S^T S per frame: 1 at both ends, 2 inside (0 for a single frame)."""
+    count = np.full(num, 2.0)
+    count[[0, -1]] = 1.0
+    return count if num > 1 else np.zeros(1)
+
+
+def smoothed_normal_matrix_dense(blocks: np.ndarray, w_smooth: float) -> np.ndarray:
+    """The same matrix as :func:`solve_smoothed_normal_equations` solves, dense (for checking)."""
+    num, n = blocks.shape[0], blocks.shape[1]
+    s = np.kron(np.eye(num - 1, num, 1) - np.eye(num - 1, num), np.eye(n))
+    dense = w_smooth * s.T @ s
+    for t in range(num):
+        dense[t * n:(t + 1) * n, t * n:(t + 1) * n] += blocks[t]
+    return dense
+
+
+# --- kinematics ---------------------------------------------------------------------------------
+
+@dataclass
+class Kinematics:
+    """Site positions/orientations for all frames, with Jacobians when requested."""
+
+    pos_w: np.ndarray
+    """(T, len(POS_TARGETS), 3)."""
+    rot_w: np.ndarray
+    """(T, len(ORI_TARGETS), 3, 3)."""
+    jacp: np.ndarray | None = None
+    """(T, len(POS_TARGETS), 3, nv) position Jacobians."""
+    jacr: np.ndarray | None = None
+    """(T, len(ORI_TARGETS), 3, nv) rotation Jacobians (world-frame angular velocity)."""
+    foot_points_w: np.ndarray | None = None
+    """(T, 2, K, 3) lowest points of the left and right sole capsules (ends, radius below)."""
+
+    @property
+    def foot_low_z(self) -> np.ndarray:
+        """(T,) height of the lowest sole point of either foot."""
+        return self.foot_points_w[..., 2].min(axis=(1, 2))
+
+
+@dataclass(frozen=True)
+class RetargetResult:
+    """A retargeted clip: robot configurations at ``fps`` and how well they match the targets."""
+
+    qpos: np.ndarray
+    """(T, nq) base position, base quaternion (w, x, y, z), joint angles in canonical order."""
+    keypoints_pos_w: np.ndarray
+    """(T, 7, 3) tracked keypoints of the robot, ``KEYPOINT_NAMES`` order."""
+    targets: RetargetTargets
+    fps: float
+    stats: dict
+    """Error statistics (see :meth:`G1Retargeter.statistics`)."""
+
+
+class G1Retargeter:
+    """Retargets canonical human motions to one G1 model (reusable across clips)."""
+
+    def __init__(self, cfg: RetargetCfg | None = None) -> None:
+        self.cfg = cfg or RetargetCfg()
+        self.model = build_retarget_model(self.cfg.num_dof)
+        self.data = mujoco.MjData(self.model)
+        self.skeleton = measure_robot_skeleton(self.model)
+        m = self.model
+        self.nq, self.nv = m.nq, m.nv
+        self.joint_names = tuple(m.joint(i).name for i in range(1, m.njnt))
+        self.lower, self.upper = m.jnt_range[1:, 0].copy(), m.jnt_range[1:, 1].copy()
+        self.home_qpos = m.key_qpos[m.key("home").id].copy()
+        self.pos_sites = np.array([m.site(SITE_OF_TARGET[n]).id for n in POS_TARGETS])
+        self.ori_sites = np.array([m.site(SITE_OF_TARGET[n]).id for n in ORI_TARGETS])
+        # One mj_jacSite call per distinct site, filling its position and/or rotation rows.
+        self._jac_calls = [(int(sid), POS_TARGETS.index(n) if n in POS_TARGETS else -1,
+                            ORI_TARGETS.index(n) if n in ORI_TARGETS else -1)
+                           for n, sid in {n: m.site(SITE_OF_TARGET[n]).id
+                                          for n in dict.fromkeys(POS_TARGETS + ORI_TARGETS)}.items()]
+        c = self.cfg
+        pos_w = {"pelvis": c.w_pelvis, "left_knee": c.w_knee, "right_knee": c.w_knee}
+        self.sqrt_w_pos = np.sqrt([pos_w.get(n, c.w_keypoint) for n in POS_TARGETS])
+        ori_w = {"pelvis": c.w_ori_pelvis, "torso": c.w_ori_torso}
+        self.sqrt_w_ori = np.sqrt([ori_w.get(n, c.w_ori_foot if "foot" in n else c.w_ori_hand)
+                                   for n in ORI_TARGETS])
+        self.foot_geoms = np.array([
+            [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body(f"{s}_ankle_roll_link").id
+             and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE] for s in ("left", "right")])
+
+    # -- evaluation ------------------------------------------------------------------------------
+    def kinematics(self, qpos: np.ndarray, jacobians: bool = False, feet: bool = False) -> Kinematics:
+        """Forward kinematics of every frame on one MjData (and ``mj_jacSite`` when asked)."""
+        m, d = self.model, self.data
+        num = qpos.shape[0]
+        # Whole-array copies per frame (selection afterwards) cost less than fancy indexing.
+        site_pos = np.empty((num, m.nsite, 3))
+        site_mat = np.empty((num, m.nsite, 9))
+        jacp = np.zeros((num, len(POS_TARGETS), 3, self.nv)) if jacobians else None
+        jacr = np.zeros((num, len(ORI_TARGETS), 3, self.nv)) if jacobians else None
+        geoms = self.foot_geoms.reshape(-1)
+        centre = np.empty((num, geoms.size, 3)) if feet else None
+        axis = np.empty((num, geoms.size, 3)) if feet else None
+        for t in range(num):
+            d.qpos[:] = qpos[t]
+            mujoco.mj_kinematics(m, d)
+            site_pos[t] = d.site_xpos
+            site_mat[t] = d.site_xmat
+            if jacobians:
+                mujoco.mj_comPos(m, d)
+                for sid, ip, io in self._jac_calls:
+                    mujoco.mj_jacSite(m, d, jacp[t, ip] if ip >= 0 else None,
+                                      jacr[t, io] if io >= 0 else None, sid)
+            if feet:
+                centre[t] = d.geom_xpos[geoms]
+                axis[t] = d.geom_xmat[geoms][:, 2::3]
+        points = None
+        if feet:
+            size = m.geom_size[geoms]
+            half = axis * size[None, :, 1:2]
+            points = np.concatenate([centre + half, centre - half], axis=1)
+            points[..., 2] -= np.tile(size[:, 0], 2)
+            side = np.tile(np.repeat([0, 1], self.foot_geoms.shape[1]), 2)
+            points = np.stack([points[:, side == 0], points[:, side == 1]], axis=1)
+        rot = site_mat[:, self.ori_sites].reshape(num, -1, 3, 3)
+        return Kinematics(site_pos[:, self.pos_sites], rot, jacp, jacr, points)
+
+    def _ori_weight(self, targets: RetargetTargets) -> np.ndarray:
+        """sqrt(g w_ori) (I - (1 - c) a a^T): (T, O, 3, 3), g the per-frame gain."""
+        a = targets.twist_axis_w
+        proj = (1.0 - targets.twist_weight)[..., None, None] * (a[..., :, None] * a[..., None, :])
+        gain = np.sqrt(targets.ori_gain)[..., None, None]
+        return gain * self.sqrt_w_ori[None, :, None, None] * (np.eye(3) - proj)
+
+    def residuals(self, kin: Kinematics, targets: RetargetTargets) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted data residuals (T, 3P + 3O) and the raw orientation log errors (T, O, 3)."""
+        f_pos = self.sqrt_w_pos[None, :, None] * (kin.pos_w - targets.pos_w)
+        err = so3_log(kin.rot_w @ np.swapaxes(targets.rot_w, -1, -2))
+        f_ori = (self._ori_weight(targets) @ err[..., None])[..., 0]
+        num = f_pos.shape[0]
+        return np.concatenate([f_pos.reshape(num, -1), f_ori.reshape(num, -1)], axis=1), err
+
+    def data_jacobian(self, kin: Kinematics, targets: RetargetTargets, err: np.ndarray) -> np.ndarray:
+        """Jacobian (T, 3P + 3O, nv) of :meth:`residuals` with respect to tangent steps."""
+        num = kin.pos_w.shape[0]
+        j_pos = self.sqrt_w_pos[None, :, None, None] * kin.jacp
+        j_ori = self._ori_weight(targets) @ so3_left_jacobian_inv(err) @ kin.jacr
+        return np.concatenate([j_pos.reshape(num, -1, self.nv), j_ori.reshape(num, -1, self.nv)], axis=1)
+
+    def cost(self, f_data: np.ndarray, qpos: np.ndarray) -> float:
+        """Total objective: data residuals plus the smoothness term."""
+        return float(np.sum(f_data**2) + self.cfg.w_smooth * np.sum(difference_qpos(qpos) ** 2))
+
+    def project(self, qpos: np.ndarray) -> np.ndarray:
+        """Clip joint angles into their limits (in place) and return ``qpos``."""
+        np.clip(qpos[:, 7:], self.lower, self.upper, out=qpos[:, 7:])
+        return qpos
+
+    def pressed_limits(self, qpos: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        """(T, nv) mask of joints at a limit whose descent direction points out of it.
+
+        Holding them fixed for the step (instead of letting the projection clip them afterwards)
+        keeps the LM model honest for the free unknowns, so steps are not rejected needlessly.
+        """
+        fixed = np.zeros(grad.shape, dtype=bool)
+        joints, g = qpos[:, 7:], grad[:, 6:]
+        tol = 1e-9
+        fixed[:, 6:] = ((joints <= self.lower + tol) & (g > 0)) | ((joints >= self.upper - tol) & (g < 0))
+        return fixed
+
+    # -- solve -----------------------------------------------------------------------------------
+    def initial_guess(self, targets: RetargetTargets) -> np.ndarray:
+        """Base at the pelvis target (position and orientation), joints at the home pose."""
+        qpos = np.tile(self.home_qpos, (targets.num_frames, 1))
+        qpos[:, :3] = targets.pos_w[:, POS_TARGETS.index("pelvis")]
+        quat = Rotation.from_matrix(targets.rot_w[:, ORI_TARGETS.index("pelvis")]).as_quat(scalar_first=True)
+        qpos[:, 3:7] = quat
+        return qpos
+
+    def solve(self, targets: RetargetTargets, qpos0: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+        """Levenberg-Marquardt over the whole sequence; returns (qpos, solver info)."""
+        cfg = self.cfg
+        qpos = self.project(self.initial_guess(targets) if qpos0 is None else qpos0.copy())
+        kin = self.kinematics(qpos, jacobians=True)
+        f, err = self.residuals(kin, targets)
+        cost0 = cost = self.cost(f, qpos)
+        lam, iterations, rejected = cfg.lambda_init, 0, 0
+        normal = SmoothedNormalSolver(qpos.shape[0], self.nv, cfg.w_smooth)
+        for _ in range(cfg.max_iterations):
+            jac = self.data_jacobian(kin, targets, err)
+            jtj = np.swapaxes(jac, 1, 2) @ jac
+            grad = (np.swapaxes(jac, 1, 2) @ f[..., None])[..., 0]
+            diff = difference_qpos(qpos)
+            grad[:-1] -= cfg.w_smooth * diff
+            grad[1:] += cfg.w_smooth * diff
+            fixed = self.pressed_limits(qpos, grad)
+            accepted = False
+            while lam <= cfg.lambda_max:
+                step = normal.solve(jtj, -grad, lam, fixed)
+                trial = self.project(integrate_qpos(qpos, step))
+                f_trial, err_trial = self.residuals(self.kinematics(trial), targets)
+                cost_trial = self.cost(f_trial, trial)
+                if np.isfinite(cost_trial) and cost_trial < cost:
+                    accepted = True
+                    lam = max(lam * cfg.lambda_down, cfg.lambda_min)
+                    break
+                rejected += 1
+                lam *= cfg.lambda_up
+            if not accepted:
+                break
+            iterations += 1
+            decrease = (cost - cost_trial) / max(cost, 1e-30)
+            qpos, cost, f, err = trial, cost_trial, f_trial, err_trial
+            if decrease < cfg.rel_tol:
+                break
+            kin = self.kinematics(qpos, jacobians=True)
+        if not np.all(np.isfinite(qpos)):
+            raise LwbcError("retargeting diverged (non-finite configuration)")
+        return qpos, {"iterations": iterations, "rejected_steps": rejected, "initial_cost": cost0,
+                      "final_cost": cost, "final_lambda": lam}
+
+    def retarget(self, motion: HumanMotion) -> RetargetResult:
+        """Resample, scale, solve, lift out of the floor and measure one motion.
+
+        Runs with one BLAS thread: the linear algebra is thousands of tiny per-frame products,
+        where a thread pool only adds synchronisation (and fights other processes for cores).
+        """
+        with threadpool_limits(1):
+            return self._retarget(motion)
+
+    def _retarget(self, motion: HumanMotion) -> RetargetResult:
+        where = f"motion {motion.name!r}"
+        start = time.perf_counter()
+        joints_w = resample(motion.joints_w, motion.fps, self.cfg.fps, where)
+        targets = make_targets(joints_w, self.skeleton, where, self.cfg.fps,
+                               self.cfg.floor_window_s, self.cfg.floor_smooth_s)
+        qpos, info = self.solve(targets)
+        # The solved feet may dip a few millimetres below the floor (toe or heel of a pitched foot);
+        # lifting the base by exactly the depth of penetration removes it without touching the joints.
+        low = self.kinematics(qpos, feet=True).foot_low_z
+        qpos[:, 2] += np.maximum(0.0, -low)
+        kin = self.kinematics(qpos, feet=True)
+        info["solve_s"] = time.perf_counter() - start
+        stats = self.statistics(qpos, kin, targets, info)
+        return RetargetResult(qpos=qpos, keypoints_pos_w=kin.pos_w[:, :len(KEYPOINT_NAMES)].copy(),
+                              targets=targets, fps=self.cfg.fps, stats=stats)
+
+    def statistics(self, qpos: np.ndarray, kin: Kinematics, targets: RetargetTargets, info: dict) -> dict:
+        """Keypoint errors, joint-limit violations, floor penetration and stance-foot slide."""
+        nk = len(KEYPOINT_NAMES)
+        err_m = np.linalg.norm(kin.pos_w[:, :nk] - targets.pos_w[:, :nk], axis=-1)
+        ori_err = np.linalg.norm(so3_log(kin.rot_w @ np.swapaxes(targets.rot_w, -1, -2)), axis=-1)
+        joints = qpos[:, 7:]
+        violations = int(np.sum((joints < self.lower - 1e-9) | (joints > self.upper + 1e-9)))
+        slide = stance_foot_speed(kin.foot_points_w, targets.standing, self.cfg.fps, self.cfg.contact_height_m)
+        return {
+            "num_frames": int(qpos.shape[0]),
+            "mean_keypoint_err_m": float(err_m.mean()),
+            "max_keypoint_err_m": float(err_m.max()),
+            "keypoint_err_m": {n: float(err_m[:, i].mean()) for i, n in enumerate(KEYPOINT_NAMES)},
+            "mean_orientation_err_rad": {n: float(ori_err[:, i].mean()) for i, n in enumerate(ORI_TARGETS)},
+            "joint_limit_violations": violations,
+            "max_penetration_m": float(max(0.0, -kin.foot_low_z.min())),
+            "mean_foot_slide_m_per_s": float(slide[np.isfinite(slide)].mean()) if np.isfinite(slide).any() else 0.0,
+            "stance_fraction": float(np.isfinite(slide).mean()),
+            "max_ground_offset_m": float(np.abs(targets.ground_offset_m).max()),
+            "max_ground_lift_m": float(targets.ground_lift_m.max()),
+            "scale": asdict(targets.scale),
+            **info,
+        }
+
+
+def stance_foot_speed(foot_points_w: np.ndarray, standing: np.ndarray, fps: float,
+                      contact_height_m: float) -> np.ndarray:
+    """Horizontal speed (T-1, 2) of each stance foot's contact point, NaN where not in stance.
+
+    A foot is in stance from t to t+1 when the source motion's foot is standing at both frames and
+    the robot's lowest sole point at t (followed to t+1, one material point, so a heel-to-toe
+    roll does not count as sliding) is below ``contact_height_m`` at both frames.
+    """
+    num = foot_points_w.shape[0]
+    idx = np.argmin(foot_points_w[:-1, ..., 2], axis=2)
+    t, s = np.meshgrid(np.arange(num - 1), np.arange(2), indexing="ij")
+    now, nxt = foot_points_w[t, s, idx], foot_points_w[t + 1, s, idx]
+    speed = np.linalg.norm(nxt[..., :2] - now[..., :2], axis=-1) * fps
+    touching = (now[..., 2] < contact_height_m) & (nxt[..., 2] < contact_height_m)
+    return np.where(touching & standing[:-1] & standing[1:], speed, np.nan)

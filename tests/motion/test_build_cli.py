@@ -1,0 +1,147 @@
+"""`lwbc motion build` / `lwbc motion info`: a small library end to end, and failure handling."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lwbc import cli
+from lwbc.motion import build
+from lwbc.motion.builtin import builtin_motions
+from lwbc.motion.library import load_motion_library
+from lwbc.motion.skeleton import HumanMotion
+from lwbc.robot.joints import JOINT_NAMES_27, JOINT_NAMES_29, KEYPOINT_NAMES
+
+
+@pytest.fixture(scope="module")
+def short_motions() -> list[HumanMotion]:
+    """Two built-in clips cut to 1.2 s, enough to exercise every stage quickly."""
+    import dataclasses
+
+    chosen = [m for m in builtin_motions() if m.name in ("stand_still", "wave_right_hand")]
+    return [dataclasses.replace(m, joints_w=m.joints_w[:60]) for m in chosen]
+
+
+def last_json(out: str) -> dict:
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_build_writes_a_loadable_library(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The builtin source with --clips must write a 50 fps, 27-DoF library holding those clips."""
+    out = tmp_path / "lib.npz"
+    rc = cli.main(["motion", "build", "--source", "builtin", "--clips", "stand_still,jump_in_place",
+                   "--out", str(out), "--json"])
+    summary = last_json(capsys.readouterr().out)
+    assert rc == 0 and summary["num_clips"] == 2 and summary["failures"] == []
+    assert summary["joint_limit_violations"] == 0 and summary["mean_keypoint_err_m"] < 0.03
+    lib = load_motion_library(out)
+    assert lib.names == ("stand_still", "jump_in_place") and lib.fps == 50.0
+    assert lib.joint_names == JOINT_NAMES_27 and lib.keypoint_names == KEYPOINT_NAMES
+    jump = lib.clip("jump_in_place")
+    assert np.allclose(np.linalg.norm(jump.root_quat_wxyz, axis=1), 1.0, atol=1e-6)
+    assert np.allclose(jump.joint_vel, np.gradient(jump.joint_pos, 1 / 50.0, axis=0), atol=1e-3)
+    assert jump.captions and jump.stats["num_frames"] == jump.num_frames
+    assert lib.build_config["source"] == "builtin" and "retarget" in lib.build_config
+
+
+def test_keypoints_in_base_frame_match_world(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                             short_motions: list[HumanMotion]) -> None:
+    """Base-frame keypoints must be the world keypoints seen from the pelvis (what observations use)."""
+    from scipy.spatial.transform import Rotation
+
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: (short_motions[1:], []))
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(tmp_path / "l.npz")]) == 0
+    clip = load_motion_library(tmp_path / "l.npz").clips[0]
+    rot = Rotation.from_quat(clip.root_quat_wxyz, scalar_first=True)
+    back_w = np.stack([rot.apply(clip.keypoints_pos_b[:, k]) for k in range(7)], 1) + clip.root_pos_w[:, None]
+    assert np.allclose(back_w, clip.keypoints_pos_w, atol=1e-5)
+
+
+def test_info_prints_the_clip_table(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                    monkeypatch: pytest.MonkeyPatch, short_motions: list[HumanMotion]) -> None:
+    """`motion info` must list each clip with its duration, difficulty, error and captions."""
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: (short_motions, []))
+    out = tmp_path / "lib.npz"
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["motion", "info", str(out)]) == 0
+    text = capsys.readouterr().out
+    for word in ("clip", "duration_s", "difficulty", "mean_kp_err_cm", "captions", "stand_still", "wave_right_hand"):
+        assert word in text
+    assert cli.main(["motion", "info", str(out), "--json"]) == 0
+    info = last_json(capsys.readouterr().out)
+    assert [c["name"] for c in info["clips"]] == ["stand_still", "wave_right_hand"]
+    assert info["clips"][0]["duration_s"] == pytest.approx(59 / 50)
+
+
+def broken_motion() -> HumanMotion:
+    """A clip whose skeleton collapsed to a point (retargeting cannot scale it)."""
+    joints = 1e-3 * np.random.default_rng(0).normal(size=(30, 22, 3))
+    return HumanMotion(name="collapsed", joints_w=joints, fps=50.0, captions=("nothing",), difficulty="easy")
+
+
+def test_failing_clip_is_skipped_and_reported(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                              monkeypatch: pytest.MonkeyPatch,
+                                              short_motions: list[HumanMotion]) -> None:
+    """One bad clip must be named on stderr and in the JSON while the others are still written."""
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: ([broken_motion(), *short_motions], []))
+    out = tmp_path / "lib.npz"
+    rc = cli.main(["motion", "build", "--source", "builtin", "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0
+    assert "skipped collapsed (retarget failed)" in captured.err
+    summary = last_json(captured.out)
+    assert [f["clip"] for f in summary["failures"]] == ["collapsed"]
+    assert load_motion_library(out).names == ("stand_still", "wave_right_hand")
+
+
+def test_loader_failures_are_reported_and_the_rest_written(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                           cmu_dir: Path) -> None:
+    """A BVH file that does not parse must be reported by name; the good file still becomes a clip."""
+    folder = tmp_path / "bvh"
+    folder.mkdir()
+    shutil.copy(cmu_dir / "bvh" / "141_16.bvh", folder / "wave.bvh")
+    (folder / "garbage.bvh").write_text("HIERARCHY\nthis is not a skeleton\n")
+    out = tmp_path / "lib.npz"
+    rc = cli.main(["motion", "build", "--source", "bvh", str(folder), "--fps", "60", "--out", str(out), "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0 and "garbage.bvh" in captured.err
+    assert [f["stage"] for f in last_json(captured.out)["failures"]] == ["load"]
+    assert load_motion_library(out).names == ("wave",)
+
+
+def test_nothing_written_when_every_clip_fails(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """With no usable clip the command must fail with one message and leave no file behind."""
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: ([broken_motion()], []))
+    out = tmp_path / "lib.npz"
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(out)]) == 2
+    assert "no clip could be retargeted" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--source", "builtin", "--clips", "moonwalk"], "unknown clip 'moonwalk'; valid:"),
+    (["--source", "bvh"], "--source bvh needs a folder"),
+    (["--source", "builtin", "--manifest", "m.json"], "--manifest and --fps apply to --source bvh only"),
+    (["--source", "builtin", "--max-clips", "0"], "--max-clips must be at least 1"),
+])
+def test_bad_arguments_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                           argv: list[str], message: str) -> None:
+    """Wrong options must exit 2 with a message that says what is valid."""
+    assert cli.main(["motion", "build", *argv, "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_29_dof_library(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, short_motions: list[HumanMotion]) -> None:
+    """--dof 29 must retarget to all 29 joints, named in canonical order."""
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: (short_motions[:1], []))
+    out = tmp_path / "lib29.npz"
+    assert cli.main(["motion", "build", "--source", "builtin", "--dof", "29", "--out", str(out)]) == 0
+    lib = load_motion_library(out)
+    assert lib.num_dof == 29 and lib.joint_names == JOINT_NAMES_29 and lib.clips[0].joint_pos.shape[1] == 29

@@ -1,0 +1,130 @@
+"""The motion library file: round trip, versioning, bad files, and no MuJoCo at load time."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lwbc.errors import LwbcError
+from lwbc.motion.library import FORMAT_VERSION, MotionClip, MotionLibrary, load_motion_library
+
+JOINTS = tuple(f"joint_{i}" for i in range(27))
+KEYPOINTS = ("torso", "left_elbow", "right_elbow", "left_hand", "right_hand", "left_foot", "right_foot")
+
+
+def make_clip(name: str, num: int, seed: int) -> MotionClip:
+    rng = np.random.default_rng(seed)
+    quat = rng.normal(size=(num, 4))
+    return MotionClip(
+        name=name, captions=(f"a person does {name}", "another caption"), difficulty="easy", fps=50.0,
+        root_pos_w=rng.normal(size=(num, 3)), root_quat_wxyz=quat / np.linalg.norm(quat, axis=1, keepdims=True),
+        root_lin_vel_w=rng.normal(size=(num, 3)), root_ang_vel_w=rng.normal(size=(num, 3)),
+        joint_pos=rng.normal(size=(num, 27)), joint_vel=rng.normal(size=(num, 27)),
+        keypoints_pos_w=rng.normal(size=(num, 7, 3)), keypoints_pos_b=rng.normal(size=(num, 7, 3)),
+        source={"loader": "test", "file": f"{name}.bvh", "first_frame": 1},
+        stats={"mean_keypoint_err_m": 0.01 * seed, "joint_limit_violations": 0},
+    )
+
+
+def make_library() -> MotionLibrary:
+    return MotionLibrary(num_dof=27, joint_names=JOINTS, keypoint_names=KEYPOINTS, fps=50.0,
+                         clips=(make_clip("walk", 12, 1), make_clip("wave", 7, 2)),
+                         build_config={"retarget": {"w_smooth": 0.02}, "source": "test"})
+
+
+def test_library_round_trips(tmp_path: Path) -> None:
+    """Everything written must load back identical (arrays at float32), metadata included."""
+    lib = make_library()
+    path = lib.save(tmp_path / "lib.npz")
+    back = MotionLibrary.load(path)
+    assert back.format_version == FORMAT_VERSION
+    assert (back.num_dof, back.joint_names, back.keypoint_names, back.fps) == (27, JOINTS, KEYPOINTS, 50.0)
+    assert back.build_config == lib.build_config and back.names == ("walk", "wave")
+    for a, b in zip(lib.clips, back.clips):
+        assert (a.name, a.captions, a.difficulty, a.source, a.stats) == (b.name, b.captions, b.difficulty,
+                                                                         b.source, b.stats)
+        for key in ("root_pos_w", "root_quat_wxyz", "joint_pos", "joint_vel", "keypoints_pos_w",
+                    "keypoints_pos_b", "root_lin_vel_w", "root_ang_vel_w"):
+            assert np.array_equal(getattr(a, key).astype(np.float32), getattr(b, key)), key
+
+
+def test_file_loads_without_pickle(tmp_path: Path) -> None:
+    """The file must be plain arrays: numpy's pickle-free loader reads every entry."""
+    path = make_library().save(tmp_path / "lib.npz")
+    with np.load(path, allow_pickle=False) as data:
+        header = json.loads(str(data["header"][()]))
+        assert all(data[k].dtype != object for k in data.files)
+    assert header["format_version"] == FORMAT_VERSION and header["robot"]["num_dof"] == 27
+
+
+def rewrite_header(path: Path, **changes: object) -> None:
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    header = json.loads(str(arrays["header"][()]))
+    header.update(changes)
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(path, **arrays)
+
+
+def test_other_format_version_names_both_versions(tmp_path: Path) -> None:
+    """A library of another format version must fail with a message naming its and our version."""
+    path = make_library().save(tmp_path / "lib.npz")
+    rewrite_header(path, format_version=FORMAT_VERSION + 6)
+    with pytest.raises(LwbcError, match=rf"format_version {FORMAT_VERSION + 6}.*format_version {FORMAT_VERSION}"):
+        load_motion_library(path)
+
+
+@pytest.mark.parametrize("kind", ["text", "npz_without_header", "npy", "other_kind"])
+def test_files_that_are_not_libraries_are_rejected(tmp_path: Path, kind: str) -> None:
+    """Any other file must fail with 'not an lwbc motion library' naming the file, never a traceback."""
+    path = tmp_path / f"thing_{kind}.npz"
+    if kind == "text":
+        path.write_text("hello\n")
+    elif kind == "npz_without_header":
+        np.savez(path, a=np.zeros(3))
+    elif kind == "npy":
+        with open(path, "wb") as handle:
+            np.save(handle, np.zeros(3))
+    else:
+        make_library().save(path)
+        rewrite_header(path, kind="checkpoint")
+    with pytest.raises(LwbcError, match=rf"{path.name}: not an lwbc motion library"):
+        load_motion_library(path)
+
+
+def test_missing_file_is_a_clear_error(tmp_path: Path) -> None:
+    """A wrong path must say the file does not exist."""
+    with pytest.raises(LwbcError, match="no such motion library"):
+        load_motion_library(tmp_path / "nope.npz")
+
+
+def test_unknown_clip_lists_the_valid_names() -> None:
+    """Asking for a clip that is not there must list the clips that are."""
+    with pytest.raises(LwbcError, match="valid: walk, wave"):
+        make_library().clip("jump")
+
+
+def test_inconsistent_clips_are_refused() -> None:
+    """Duplicate names or arrays of the wrong width must not make it into a library."""
+    with pytest.raises(LwbcError, match="duplicate clip names: walk"):
+        MotionLibrary(num_dof=27, joint_names=JOINTS, keypoint_names=KEYPOINTS, fps=50.0,
+                      clips=(make_clip("walk", 5, 1), make_clip("walk", 6, 2)))
+    with pytest.raises(LwbcError, match="joint_pos has shape"):
+        MotionLibrary(num_dof=29, joint_names=JOINTS + ("a", "b"), keypoint_names=KEYPOINTS, fps=50.0,
+                      clips=(make_clip("walk", 5, 1),))
+
+
+def test_loading_needs_neither_mujoco_nor_the_solver(tmp_path: Path) -> None:
+    """Training and evaluation read libraries with numpy alone (no MuJoCo, no retargeting code)."""
+    path = make_library().save(tmp_path / "lib.npz")
+    code = ("import sys; from lwbc.motion.library import load_motion_library; "
+            f"lib = load_motion_library({str(path)!r}); "
+            "bad = [m for m in ('mujoco', 'lwbc.motion.retarget', 'scipy') if m in sys.modules]; "
+            "print(len(lib), bad)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "2 []"
