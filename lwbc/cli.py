@@ -44,7 +44,25 @@ def _bench(args: argparse.Namespace) -> int:
         from lwbc.motion.bench import run_bench_retarget
 
         return run_bench_retarget(as_json=args.json, include_cmu=not args.no_cmu)
-    raise LwbcError(f"unknown benchmark {args.what!r}; valid: env, retarget")
+    if args.what == "policy":
+        from lwbc.policies.bench import run_bench_policy
+
+        return run_bench_policy(arch=args.arch, preset=args.preset, as_json=args.json)
+    raise LwbcError(f"unknown benchmark {args.what!r}; valid: env, retarget, policy")
+
+
+def _export(args: argparse.Namespace) -> int:
+    from lwbc.policies.export import run_export
+
+    return run_export(policy=args.policy, onnx_path=args.onnx, as_json=args.json)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from lwbc.train.run import run_train_teacher
+
+    return run_train_teacher(motions=args.motions, out=args.out, iterations=args.iterations, resume=args.resume,
+                             num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
+                             no_randomization=args.no_randomization, as_json=args.json)
 
 
 def _motion_build(args: argparse.Namespace) -> int:
@@ -78,13 +96,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_demo)
 
     p = sub.add_parser("bench", help="performance benchmarks")
-    p.add_argument("what", choices=("env", "retarget"), help="what to benchmark")
+    p.add_argument("what", choices=("env", "retarget", "policy"), help="what to benchmark")
     p.add_argument("--envs", type=int, default=64, help="[env] number of worlds")
     p.add_argument("--seconds", type=float, default=10.0, help="[env] seconds per measurement")
     p.add_argument("--threads", type=int, default=0, help="[env] worker threads (0: all cores)")
     p.add_argument("--no-cmu", action="store_true", help="[retarget] skip the CMU clips")
+    p.add_argument("--arch", default="cvae", choices=("cvae", "mlp"), help="[policy] student architecture")
+    p.add_argument("--preset", default="paper", choices=("paper", "compact"), help="[policy] width preset")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_bench)
+
+    p = sub.add_parser("export", help="export a policy checkpoint to ONNX and check it against torch")
+    p.add_argument("--policy", required=True, help="checkpoint file, or a shipped name: teacher, cvae, mlp")
+    p.add_argument("--onnx", required=True, help="output .onnx file")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_export)
+
+    p = sub.add_parser("train", help="train policies")
+    tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT")
+    t = tsub.add_parser("teacher", help="PPO motion-tracking teacher (rsl-rl) with checkpoints and exact resume")
+    t.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
+    t.add_argument("--out", required=True, help="run folder (TensorBoard logs, checkpoints, teacher.pt)")
+    t.add_argument("--iterations", type=int, default=1000, help="total PPO iterations of the run")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    t.add_argument("--envs", type=int, default=64, help="parallel worlds")
+    t.add_argument("--seed", type=int, default=0, help="random seed")
+    t.add_argument("--save-interval", type=int, default=25, help="iterations between checkpoints")
+    t.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(handler=_train)
 
     p = sub.add_parser("motion", help="build and inspect motion libraries")
     msub = p.add_subparsers(dest="motion_command", required=True, metavar="ACTION")

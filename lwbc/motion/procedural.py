@@ -234,9 +234,11 @@ class GaitCfg:
     push_pitch_per_m: float = 0.7
     """Push-off heel lift (rad) per metre of forward foot travel in the coming swing."""
     max_push_pitch: float = 0.9
+    """Largest push-off pitch (rad)."""
     land_pitch_per_m: float = 0.26
     """Heel-strike toe lift (rad) per metre of forward foot travel in the swing just ended."""
     max_land_pitch: float = 0.35
+    """Largest heel-strike toe lift (rad)."""
     land_roll_frac: float = 0.2
     """Fraction of a stance spent rolling from touch-down onto the flat foot."""
     push_roll_frac: float = 0.45
@@ -342,8 +344,8 @@ def standing_footholds(xy_w: np.ndarray, yaw: float, half_width_m: float = STANC
 def plan_footholds(path: Path, gait: GaitCfg, segments: list[tuple[int, float, float]]) -> list[list[Foothold]]:
     """Footstep plan along a path: per segment (lead side, first lift-off, path stop time).
 
-    Each foot lands where the path will be at the middle of its stance, offset sideways, so the
-    pelvis passes over it; a segment ends once both feet stand at the path's rest position.
+    Each foot lands where the path will be ``over_foot_frac`` into its stance, offset sideways, so
+    the pelvis passes over it; a segment ends once both feet stand at the path's rest position.
     """
     holds = standing_footholds(path.xy_w[0], float(path.yaw[0]))
     for lead, t_go, t_stop in segments:

@@ -22,10 +22,10 @@ class ClipLike(Protocol):
     difficulty: str
     fps: float
     root_pos_w: np.ndarray      # (T, 3)
-    root_quat_w: np.ndarray     # (T, 4) w, x, y, z
+    root_quat_wxyz: np.ndarray  # (T, 4) w, x, y, z
     joint_pos: np.ndarray       # (T, J) absolute joint angles
     joint_vel: np.ndarray       # (T, J)
-    keypoint_pos_w: np.ndarray  # (T, K, 3)
+    keypoints_pos_w: np.ndarray  # (T, K, 3)
 
 
 @dataclass(frozen=True)
@@ -85,14 +85,14 @@ class ReferenceMotions:
         self.start = np.concatenate([[0], np.cumsum(self.num_frames)[:-1]]).astype(np.int64)
         self.duration_s = (self.num_frames - 1) / self.fps
         self.root_pos_w = np.concatenate([c.root_pos_w for c in clips])
-        self.root_quat_w = np.concatenate([c.root_quat_w for c in clips])
+        self.root_quat_w = np.concatenate([c.root_quat_wxyz for c in clips])
         self.joint_pos = np.concatenate([c.joint_pos for c in clips])
         self.joint_vel = np.concatenate([c.joint_vel for c in clips])
-        self.keypoint_pos_w = np.concatenate([c.keypoint_pos_w for c in clips])
+        self.keypoint_pos_w = np.concatenate([c.keypoints_pos_w for c in clips])
         self.root_lin_vel_w = np.concatenate([np.gradient(c.root_pos_w, 1.0 / self.fps, axis=0)
                                               if len(c.root_pos_w) > 1 else np.zeros_like(c.root_pos_w)
                                               for c in clips])
-        self.root_ang_vel_w = np.concatenate([_angular_velocity_w(c.root_quat_w, self.fps) for c in clips])
+        self.root_ang_vel_w = np.concatenate([_angular_velocity_w(c.root_quat_wxyz, self.fps) for c in clips])
 
     @property
     def num_clips(self) -> int:

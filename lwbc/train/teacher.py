@@ -221,6 +221,25 @@ class TeacherTrainer:
             runner.logger.writer.flush()
         return self.history
 
+    def export_policy(self, path: str | Path) -> Path:
+        """Write the actor as a self-describing lwbc ``teacher`` checkpoint (inference only).
+
+        The network's raw output is a residual on the reference joint angles of the next control
+        step: target = reference + ``action_scale_rad`` * raw (recorded in ``train_config``).
+        """
+        from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
+        from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
+
+        arch = make_teacher_cfg(hidden=self.cfg.hidden_dims)
+        actor = TeacherActor(arch)
+        state = {k: v for k, v in self.runner.alg.actor.state_dict().items() if not k.startswith("distribution")}
+        actor.load_state_dict(state, strict=True)
+        train_config = {**cfg_to_json(self.cfg), "iteration": self.iteration, "motions": self.motions_id,
+                        "action_parameterisation": "reference_joint_pos + action_scale * raw"}
+        meta = make_meta("teacher", arch.to_dict(), make_contract(action_scale=self.cfg.task.action_scale_rad),
+                         train_config=train_config)
+        return save_checkpoint(path, actor, meta)
+
     def close(self) -> None:
         """Release the simulator."""
         self.env.close()

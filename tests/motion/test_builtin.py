@@ -12,7 +12,7 @@ from scipy.spatial import ConvexHull, QhullError
 from lwbc.errors import LwbcError
 from lwbc.motion.builtin import builtin_mirror_pairs, builtin_motion_names, builtin_motions
 from lwbc.motion.procedural import (
-    ANKLE_HEIGHT_M, FOREARM_M, SHIN_M, THIGH_M, UPPER_ARM_M, sole_points_w,
+    ANKLE_HEIGHT_M, FOREARM_M, SHIN_M, THIGH_M, UPPER_ARM_M, make_gait_cfg, sole_points_w,
 )
 from lwbc.motion.skeleton import JOINT_INDEX as J
 from lwbc.motion.skeleton import SMPL_PARENTS, HumanMotion, mirror_human_joints
@@ -134,6 +134,12 @@ def test_library_is_fast() -> None:
     assert time.perf_counter() - t0 < 1.0
 
 
+def test_bad_gait_rejected() -> None:
+    """A gait whose swing outlasts two steps has no stance; it must be refused with the rule broken."""
+    with pytest.raises(LwbcError, match="swing"):
+        make_gait_cfg(0.3, 0.7, 0.05)
+
+
 def test_bad_fps_rejected() -> None:
     """A nonsensical frame rate must fail with a clear message, not a traceback deep in numpy."""
     with pytest.raises(LwbcError, match="fps"):
@@ -234,7 +240,7 @@ def test_supported_body(lib: dict[str, HumanMotion], name: str) -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_limbs_clear_of_body(lib: dict[str, HumanMotion], name: str) -> None:
-    """Hands and elbows stay out of the torso and thighs, and the feet never collide."""
+    """Hands and elbows stay out of the torso and thighs, elbows bend naturally, feet never collide."""
     j = lib[name].joints_w
     spine = [J[n] for n in ("pelvis", "spine1", "spine2", "spine3", "neck")]
     for limb in ("left_wrist", "right_wrist", "left_elbow", "right_elbow"):
@@ -245,6 +251,11 @@ def test_limbs_clear_of_body(lib: dict[str, HumanMotion], name: str) -> None:
             assert _seg_dist(j[:, J[hand]], j[:, J[s + "_hip"]], j[:, J[s + "_knee"]]).min() > 0.12
     gap = np.linalg.norm(j[:, J["left_ankle"], :2] - j[:, J["right_ankle"], :2], axis=-1)
     assert gap.min() > 0.10
+    for s in ("left", "right"):
+        upper = j[:, J[s + "_elbow"]] - j[:, J[s + "_shoulder"]]
+        fore = j[:, J[s + "_wrist"]] - j[:, J[s + "_elbow"]]
+        flex = np.degrees(np.arccos(np.clip(np.sum(upper * fore, -1) / (UPPER_ARM_M * FOREARM_M), -1, 1)))
+        assert flex.min() > 10.0 and flex.max() < 130.0, "elbows keep a natural bend"
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -18,10 +18,10 @@ class SimpleClip:
     difficulty: str
     fps: float
     root_pos_w: np.ndarray
-    root_quat_w: np.ndarray
+    root_quat_wxyz: np.ndarray
     joint_pos: np.ndarray
     joint_vel: np.ndarray
-    keypoint_pos_w: np.ndarray
+    keypoints_pos_w: np.ndarray
 
 
 def make_clip(name: str, difficulty: str, seconds: float, arm_wave_rad: float, sway_m: float) -> SimpleClip:

@@ -43,3 +43,20 @@ def test_mirror_augmentation_doubles_the_batch_and_is_an_involution() -> None:
     twice_obs, twice_act = mirror_augmentation(obs=TensorDict({"policy": aug_obs["policy"][5:]}, batch_size=[5]),
                                                actions=aug_act[5:])
     assert torch.allclose(twice_obs["policy"][5:], obs["policy"]) and torch.allclose(twice_act[5:], act)
+
+
+def test_exported_teacher_checkpoint_reproduces_the_actor(tiny_clips, tmp_path) -> None:
+    """The shipped-format teacher checkpoint gives the rsl-rl actor's mean action."""
+    from lwbc.policies.checkpoint import build_module, read_checkpoint
+
+    trainer = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "run", "tiny")
+    trainer.train(1, progress=False)
+    path = trainer.export_policy(tmp_path / "teacher.pt")
+    meta, state = read_checkpoint(path)
+    module = build_module(meta, state)
+    obs = trainer.env.get_observations()
+    with torch.no_grad():
+        expected = trainer.runner.alg.actor(obs)
+        got = module(obs["policy"][:, :175], obs["policy"][:, 175:])
+    assert meta["kind"] == "teacher" and torch.allclose(got, expected, atol=1e-6)
+    trainer.close()

@@ -1,0 +1,81 @@
+"""``lwbc train teacher``: resolve the motions, build the trainer, train with checkpoints."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from lwbc.errors import LwbcError
+
+
+def builtin_library_path() -> Path:
+    """Cache location of the retargeted built-in library (rebuilt when the generator changes)."""
+    from lwbc.motion import builtin
+
+    version = getattr(builtin, "GENERATOR_VERSION", 1)
+    root = Path(os.environ.get("LWBC_CACHE", Path.home() / ".cache" / "lwbc"))
+    return root / "motions" / f"builtin-g1-27dof-v{version}.npz"
+
+
+def resolve_motions(motions: str) -> tuple[list, str]:
+    """Clips of a motion library file, or of the built-in library (retargeted once and cached)."""
+    from lwbc.motion.library import load_motion_library
+
+    if motions == "builtin":
+        path = builtin_library_path()
+        if not path.is_file():
+            from lwbc.motion.build import build_motion_library
+            from lwbc.motion.builtin import builtin_motions
+
+            print(f"retargeting the built-in library once (cached at {path}) ...", file=sys.stderr)
+            library, failures = build_motion_library(builtin_motions())
+            for failure in failures:
+                print(f"warning: {failure}", file=sys.stderr)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            library.save(path)
+        return list(load_motion_library(path).clips), "builtin"
+    path = Path(motions)
+    if not path.exists():
+        raise LwbcError(f"{motions}: no such motion library (give a file written by `lwbc motion build` or 'builtin')")
+    library = load_motion_library(path)
+    if library.num_dof != 27:
+        raise LwbcError(f"{motions}: the teacher tracks the 27-DoF G1, this library has {library.num_dof} DoF")
+    return list(library.clips), str(path)
+
+
+def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int, seed: int,
+                      save_interval: int, no_randomization: bool = False, as_json: bool = False) -> int:
+    """Train (or continue training) the PPO teacher; returns the process exit status."""
+    from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
+
+    if iterations < 1:
+        raise LwbcError(f"--iterations must be at least 1, got {iterations}")
+    clips, motions_id = resolve_motions(motions)
+    cfg = make_teacher_train_cfg(num_envs=num_envs, seed=seed, randomize=not no_randomization,
+                                 save_interval=save_interval, iterations=iterations)
+    out_dir = Path(out)
+    trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
+    try:
+        latest = trainer.latest_checkpoint()
+        if resume and latest is not None:
+            trainer.load(latest)
+            print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)
+        elif latest is not None and not resume:
+            raise LwbcError(f"{out_dir} already holds a run (latest {latest.name}); pass --resume or a new --out")
+        history = trainer.train(iterations)
+        ckpt = trainer.export_policy(out_dir / "teacher.pt")
+    finally:
+        trainer.close()
+    last = history[-1] if history else {}
+    result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
+              "keypoint_tracking": last.get("Reward/keypoint_tracking"),
+              "steps_per_s": last.get("steps_per_s")}
+    if as_json:
+        from lwbc.cli import print_json
+
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
