@@ -11,12 +11,20 @@ from lwbc.errors import LwbcError
 
 
 def builtin_library_path() -> Path:
-    """Cache location of the retargeted built-in library (rebuilt when the generator changes)."""
-    from lwbc.motion import builtin
+    """Cache location of the retargeted built-in library, keyed by a hash of the generated
+    motions and of the retargeting code, so any change to either rebuilds it."""
+    import hashlib
 
-    version = getattr(builtin, "GENERATOR_VERSION", 1)
+    from lwbc.motion import build, builtin, retarget, scaling
+
+    digest = hashlib.sha256()
+    for motion in builtin.builtin_motions():
+        digest.update(motion.name.encode())
+        digest.update(motion.joints_w.tobytes())
+    for module in (build, retarget, scaling):
+        digest.update(Path(module.__file__).read_bytes())
     root = Path(os.environ.get("LWBC_CACHE", Path.home() / ".cache" / "lwbc"))
-    return root / "motions" / f"builtin-g1-27dof-v{version}.npz"
+    return root / "motions" / f"builtin-g1-27dof-{digest.hexdigest()[:12]}.npz"
 
 
 def resolve_motions(motions: str) -> tuple[list, str]:
