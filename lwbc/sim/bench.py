@@ -51,7 +51,29 @@ class Runner:
         return self.steps * self.num_envs / self.elapsed_s if self.elapsed_s > 0 else 0.0
 
 
-def env_runner(sim: BatchedSim, name: str) -> Runner:
+class StateRecorder:
+    """The (state, control) pairs the full control step started from, kept so that the raw
+    physics measurement steps exactly the same physical situations (standing, falling, lying
+    robots cost different solver work), not a copy that drifts elsewhere."""
+
+    def __init__(self, capacity: int = 256) -> None:
+        self.capacity = capacity
+        self.states: list[np.ndarray] = []
+        self.controls: list[np.ndarray] = []
+        self._next = 0
+
+    def record(self, state: np.ndarray, control: np.ndarray) -> None:
+        """Keep a copy (a ring buffer of ``capacity`` entries)."""
+        if len(self.states) < self.capacity:
+            self.states.append(state.copy())
+            self.controls.append(control.copy())
+        else:
+            self.states[self._next][:] = state
+            self.controls[self._next][:] = control
+            self._next = (self._next + 1) % self.capacity
+
+
+def env_runner(sim: BatchedSim, name: str, recorder: StateRecorder | None = None) -> Runner:
     """Full control step: step, observations, history, reset of fallen worlds."""
     targets = np.tile(sim.home_joint_pos, (sim.num_envs, 1))
     history = ObservationHistory.for_control_rate(sim.num_envs, sim.proprio_obs().shape[1], 1.0 / sim.dt_s)
@@ -59,6 +81,8 @@ def env_runner(sim: BatchedSim, name: str) -> Runner:
 
     def run(k: int) -> None:
         for _ in range(k):
+            if recorder is not None:
+                recorder.record(sim.state, sim.rollout_control)
             info = sim.step(targets)
             fallen = np.flatnonzero(sim.base_pos_w[:, 2] < FALLEN_HEIGHT_M)
             if len(fallen):
@@ -72,18 +96,17 @@ def env_runner(sim: BatchedSim, name: str) -> Runner:
     return Runner(name, sim.num_envs, run)
 
 
-def physics_runner(sim: BatchedSim, name: str) -> Runner:
-    """Bare stepping machinery of ``sim`` from a snapshot of its current state."""
-    state = sim.state.copy()
-    control = sim.rollout_control.copy()  # the same held targets and pelvis wrench
+def physics_runner(sim: BatchedSim, name: str, recorder: StateRecorder) -> Runner:
+    """Bare stepping machinery of ``sim``, replaying the states the env runner started from."""
     stepper = sim.stepper
+    cursor = [0]
 
     def run(k: int) -> None:
-        state[:] = sim.state  # follow the env's physical situation (standing, fallen, ...)
-        control[:] = sim.rollout_control
+        count = len(recorder.states)
         for _ in range(k):
-            stepper.advance(state, control)
-            state[:] = stepper.state_out[:, -1]
+            i = cursor[0] % count
+            stepper.advance(recorder.states[i], recorder.controls[i])
+            cursor[0] += 1
     return Runner(name, sim.num_envs, run)
 
 
@@ -160,13 +183,14 @@ def bench_env(envs: int, seconds: float, threads: int = 0, seed: int = 0) -> dic
     used = sim.cfg.num_threads
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=used)
     try:
-        env = env_runner(sim, "env")
-        runners = [env, physics_runner(sim, "physics"), threadpool_runner(sim, pool, used, "threadpool"),
-                   batch_runner(sim, used, "batch")]
-        env1 = env_runner(sims[1], "env_1thread") if used != 1 else env
-        env2 = env_runner(sims[2], "env_2threads") if used != 2 else env
+        recorders = {t: StateRecorder() for t in sims}
+        env = env_runner(sim, "env", recorders[used])
+        runners = [env, physics_runner(sim, "physics", recorders[used]),
+                   threadpool_runner(sim, pool, used, "threadpool"), batch_runner(sim, used, "batch")]
+        env1 = env_runner(sims[1], "env_1thread", recorders[1]) if used != 1 else env
+        env2 = env_runner(sims[2], "env_2threads", recorders[2]) if used != 2 else env
         runners += [r for r in (env1, env2) if r is not env]
-        phys1 = physics_runner(sims[1], "physics_1thread") if used != 1 else runners[1]
+        phys1 = physics_runner(sims[1], "physics_1thread", recorders[1]) if used != 1 else runners[1]
         if phys1 is not runners[1]:
             runners.append(phys1)
         print(f"measuring {len(runners)} configurations for {seconds:g} s each ...", file=sys.stderr)

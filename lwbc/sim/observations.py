@@ -8,7 +8,6 @@ Frames: ``_w`` world, ``_b`` the pelvis (base) frame; quaternions are (w, x, y, 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from lwbc.errors import LwbcError
 from lwbc.sim.layout import (
@@ -19,7 +18,21 @@ from lwbc.sim.layout import (
 
 def quat_to_rotmat(quat_wxyz: np.ndarray) -> np.ndarray:
     """(N, 4) quaternions (w, x, y, z) -> (N, 3, 3) rotation matrices (body to world)."""
-    return Rotation.from_quat(quat_wxyz, scalar_first=True).as_matrix()
+    # written out rather than scipy's Rotation: this runs several times per control step on
+    # small batches, where the object construction would dominate
+    q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - w * z)
+    out[..., 0, 2] = 2 * (x * z + w * y)
+    out[..., 1, 0] = 2 * (x * y + w * z)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - w * x)
+    out[..., 2, 0] = 2 * (x * z - w * y)
+    out[..., 2, 1] = 2 * (y * z + w * x)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
 
 
 def to_base_frame(rot_wb: np.ndarray, vec_w: np.ndarray) -> np.ndarray:
