@@ -12,7 +12,8 @@ reference angles of waist yaw and the 14 arm joints (relative to home).
 
 Terminations (documented thresholds, ``TaskCfg``): the pelvis falls below 0.35 m; the base
 tilts more than 60 degrees (gravity's z component in the base frame above -0.5); tracking is
-lost (any keypoint farther than 0.5 m from its reference, world frame). Time-outs: the clip
+lost (the mean distance of the 7 keypoints to their references exceeds 0.5 m, world frame: the
+whole body has diverged, rather than one fast hand lagging behind a wave). Time-outs: the clip
 ends (clips end cleanly, they do not loop) or the episode reaches ``episode_length_s``.
 
 Curriculum: worlds draw hard clips with probability ``level`` (0 at the start, so only easy
@@ -192,10 +193,10 @@ class TrackingTask:
         ref = self.ref.frame(self.clip, self.time_s)
 
         kp_err = np.linalg.norm(sim.keypoint_pos_w - ref.keypoint_pos_w, axis=-1)
-        terminated = ((sim.base_pos_w[:, 2] < self.cfg.fall_height_m)
-                      | (sim.projected_gravity_b[:, 2] > self.cfg.max_tilt_gravity_z)
-                      | (kp_err.max(axis=1) > self.cfg.max_keypoint_err_m)
-                      | info.failed)
+        fell = sim.base_pos_w[:, 2] < self.cfg.fall_height_m
+        tilted = sim.projected_gravity_b[:, 2] > self.cfg.max_tilt_gravity_z
+        lost = kp_err.mean(axis=1) > self.cfg.max_keypoint_err_m
+        terminated = fell | tilted | lost | info.failed
         time_out = ~terminated & ((self.time_s >= self.ref.duration_s[self.clip])
                                   | (self.episode_time_s >= self.cfg.episode_length_s))
 
@@ -234,6 +235,9 @@ class TrackingTask:
         done_ids = np.flatnonzero(done)
         log.update(self._finish_episodes(done_ids, terminated))
         log["Task/mean_keypoint_err_m"] = float(kp_err.mean())
+        log["Termination/fall"] = float(fell.mean())
+        log["Termination/tilt"] = float(tilted.mean())
+        log["Termination/tracking_lost"] = float(lost.mean())
         log["Task/sim_failures_total"] = float(info.failures_total)
         self.reset(done_ids)
         return StepResult(obs=self.observation(), reward=reward, terminated=terminated,

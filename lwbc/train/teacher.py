@@ -54,8 +54,9 @@ class TeacherTrainCfg:
     lambda_sym: float = 1.0
     """Weight of the mirror loss (the paper's lambda_sym)."""
     symmetry_augmentation: bool = True
-    torch_threads: int = 1
-    """Threads for PPO's updates (the simulator keeps its own pool)."""
+    torch_threads: int = 0
+    """Threads for PPO's updates; 0 uses every core (the simulator is idle during updates, and
+    measured on 2 cores the update is about three quarters of an iteration on one thread)."""
 
 
 def make_teacher_train_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True,
@@ -109,7 +110,9 @@ class TeacherTrainer:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.motions_id = motions_id
         torch.manual_seed(cfg.task.seed)
-        torch.set_num_threads(cfg.torch_threads)
+        from lwbc.sim.batch import available_cores
+
+        torch.set_num_threads(cfg.torch_threads or available_cores())
         self.task = TrackingTask(cfg.task, clips)
         self.env = TrackingVecEnv(self.task)
         with redirect_stdout(sys.stderr):
