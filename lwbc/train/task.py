@@ -116,6 +116,9 @@ class TrackingTask:
         self.level = 0.0 if cfg.curriculum and len(self.hard) else 1.0
         self._window: list[tuple[bool, float]] = []
 
+        self.ref_offset_w = np.zeros((n, 3))
+        """(N, 3) shift added to every reference position (root, keypoints). Zero for the teacher;
+        the student's relative-tracking objective re-anchors the reference with it."""
         self.clip = np.zeros(n, dtype=np.int64)
         self.time_s = np.zeros(n)
         self.episode_time_s = np.zeros(n)
@@ -146,6 +149,7 @@ class TrackingTask:
         else:
             t = np.asarray(time_s, dtype=np.float64)
         f = self.ref.frame(c, t)
+        self.ref_offset_w[ids] = 0.0
         qpos = np.concatenate([f.root_pos_w, f.root_quat_w, f.joint_pos], axis=1)
         rot = quat_to_rotmat(f.root_quat_w)
         ang_b = np.einsum("nji,nj->ni", rot, f.root_ang_vel_w)
@@ -165,7 +169,7 @@ class TrackingTask:
         sim = self.sim
         rot = sim.rot_wb
         frames = [self.ref.keypoints_at(self.clip, self.time_s + dt) for dt in REFERENCE_OFFSETS_S]
-        kp_w = np.stack(frames, axis=1)  # (N, 6, 7, 3)
+        kp_w = np.stack(frames, axis=1) + self.ref_offset_w[:, None, None, :]  # (N, 6, 7, 3)
         rel = kp_w - sim.base_pos_w[:, None, None, :]
         kp_b = np.einsum("nji,nfkj->nfki", rot, rel)
         cmd = self.ref.frame(self.clip, self.time_s).joint_pos[:, self.command_index] - self.home[self.command_index]
@@ -183,16 +187,20 @@ class TrackingTask:
 
     def step(self, action: np.ndarray) -> StepResult:
         """Apply residual actions (N, 27), return observation, reward, terminations and log."""
-        action = np.asarray(action, dtype=np.float64)
-        targets = self.targets_from_action(action)
+        return self.step_targets(self.targets_from_action(np.asarray(action, dtype=np.float64)))
+
+    def step_targets(self, targets: np.ndarray) -> StepResult:
+        """Apply absolute PD targets (N, 27) (e.g. a student's), then as :meth:`step`."""
+        targets = np.clip(np.asarray(targets, dtype=np.float64), self.joint_lo, self.joint_hi)
         applied = targets - self.home
         info = self.sim.step(targets)
         sim = self.sim
         self.time_s += self.dt_s
         self.episode_time_s += self.dt_s
         ref = self.ref.frame(self.clip, self.time_s)
+        ref_kp_w = ref.keypoint_pos_w + self.ref_offset_w[:, None, :]
 
-        kp_err = np.linalg.norm(sim.keypoint_pos_w - ref.keypoint_pos_w, axis=-1)
+        kp_err = np.linalg.norm(sim.keypoint_pos_w - ref_kp_w, axis=-1)
         fell = sim.base_pos_w[:, 2] < self.cfg.fall_height_m
         tilted = sim.projected_gravity_b[:, 2] > self.cfg.max_tilt_gravity_z
         lost = kp_err.mean(axis=1) > self.cfg.max_keypoint_err_m
@@ -214,7 +222,7 @@ class TrackingTask:
             "feet_slide": R.compute_feet_slide(sim.foot_contact_force, sim.foot_lin_vel_w),
             "hip_deviation": R.compute_joint_deviation(sim.joint_pos, self.home, self.hip_index),
             "leg_deviation": R.compute_joint_deviation(sim.joint_pos, self.home, self.leg_index),
-            "keypoint_tracking": R.compute_keypoint_tracking(sim.keypoint_pos_w, ref.keypoint_pos_w),
+            "keypoint_tracking": R.compute_keypoint_tracking(sim.keypoint_pos_w, ref_kp_w),
             "joint_tracking": R.compute_joint_tracking(sim.joint_pos, ref.joint_pos),
             "single_stance": R.compute_single_stance(self.stance_time_s, ref.keypoint_pos_w[:, 5:7, 2]),
         }
@@ -266,6 +274,7 @@ class TrackingTask:
     def get_state(self) -> tuple[dict[str, np.ndarray], str]:
         """Everything that evolves during training: arrays, plus JSON for RNG states and scalars."""
         arrays = {"clip": self.clip, "time_s": self.time_s, "episode_time_s": self.episode_time_s,
+                  "ref_offset_w": self.ref_offset_w,
                   "last_action": self.last_action, "stance_time_s": self.stance_time_s,
                   "episode_kp_reward": self.episode_kp_reward, "episode_steps": self.episode_steps}
         arrays.update({f"sum_{k}": v for k, v in self.episode_sums.items()})
@@ -278,9 +287,10 @@ class TrackingTask:
     def set_state(self, arrays: dict[str, np.ndarray], meta_json: str) -> None:
         """Restore what :meth:`get_state` returned (same config and clips)."""
         meta = json.loads(meta_json)
-        for k in ("clip", "time_s", "episode_time_s", "last_action", "stance_time_s",
+        for k in ("clip", "time_s", "episode_time_s", "ref_offset_w", "last_action", "stance_time_s",
                   "episode_kp_reward", "episode_steps"):
-            getattr(self, k)[...] = arrays[k]
+            # states saved before the relative-tracking offset existed had it at zero
+            getattr(self, k)[...] = arrays[k] if k in arrays or k != "ref_offset_w" else 0.0
         for k, v in self.episode_sums.items():
             v[...] = arrays[f"sum_{k}"]
         self.level = float(meta["level"])
