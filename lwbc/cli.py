@@ -44,11 +44,15 @@ def _bench(args: argparse.Namespace) -> int:
         from lwbc.motion.bench import run_bench_retarget
 
         return run_bench_retarget(as_json=args.json, include_cmu=not args.no_cmu)
+    if args.what == "train":
+        from lwbc.train.bench import run_bench_train
+
+        return run_bench_train(envs=args.envs, iterations=args.iterations, as_json=args.json)
     if args.what == "policy":
         from lwbc.policies.bench import run_bench_policy
 
         return run_bench_policy(arch=args.arch, preset=args.preset, as_json=args.json)
-    raise LwbcError(f"unknown benchmark {args.what!r}; valid: env, retarget, policy")
+    raise LwbcError(f"unknown benchmark {args.what!r}; valid: env, retarget, train, policy")
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -96,8 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_demo)
 
     p = sub.add_parser("bench", help="performance benchmarks")
-    p.add_argument("what", choices=("env", "retarget", "policy"), help="what to benchmark")
-    p.add_argument("--envs", type=int, default=64, help="[env] number of worlds")
+    p.add_argument("what", choices=("env", "retarget", "train", "policy"), help="what to benchmark")
+    p.add_argument("--envs", type=int, default=64, help="[env, train] number of worlds")
+    p.add_argument("--iterations", type=int, default=5, help="[train] PPO iterations to time")
     p.add_argument("--seconds", type=float, default=10.0, help="[env] seconds per measurement")
     p.add_argument("--threads", type=int, default=0, help="[env] worker threads (0: all cores)")
     p.add_argument("--no-cmu", action="store_true", help="[retarget] skip the CMU clips")
