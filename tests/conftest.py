@@ -1,4 +1,4 @@
-"""Small reference clips made from the G1's own kinematics (no motion library needed)."""
+"""Shared fixtures: small reference clips made from the G1's own kinematics (no motion library needed)."""
 
 from __future__ import annotations
 
