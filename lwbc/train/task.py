@@ -12,8 +12,11 @@ reference angles of waist yaw and the 14 arm joints (relative to home).
 
 Terminations (documented thresholds, ``TaskCfg``): the pelvis falls below 0.35 m; the base
 tilts more than 60 degrees (gravity's z component in the base frame above -0.5); tracking is
-lost (the mean distance of the 7 keypoints to their references exceeds 0.5 m, world frame: the
-whole body has diverged, rather than one fast hand lagging behind a wave). Time-outs: the clip
+lost: a keypoint's height is more than 0.3 m off its reference, or the mean distance of the 7
+keypoints to their references exceeds 1.5 m (world frame). Horizontal drift is penalised by the
+keypoint-tracking reward rather than terminated early: a terminating threshold of 0.5 m ended
+walking episodes after about 0.7 s, before the policy could learn to step (measured in the
+first 250 PPO iterations), a choice motion trackers commonly make for the same reason. Time-outs: the clip
 ends (clips end cleanly, they do not loop) or the episode reaches ``episode_length_s``.
 
 Curriculum: worlds draw hard clips with probability ``level`` (0 at the start, so only easy
@@ -56,7 +59,10 @@ class TaskCfg:
     episode_length_s: float = 10.0
     fall_height_m: float = 0.35
     max_tilt_gravity_z: float = -0.5
-    max_keypoint_err_m: float = 0.5
+    max_keypoint_err_m: float = 1.5
+    """Terminate when the mean keypoint distance to the reference exceeds this (the body drifted away)."""
+    max_keypoint_height_err_m: float = 0.3
+    """Terminate when any keypoint's height is this far from its reference (fall, stumble, missed lift)."""
     curriculum: bool = True
     curriculum_window: int = 64
     curriculum_step: float = 0.2
@@ -203,7 +209,8 @@ class TrackingTask:
         kp_err = np.linalg.norm(sim.keypoint_pos_w - ref_kp_w, axis=-1)
         fell = sim.base_pos_w[:, 2] < self.cfg.fall_height_m
         tilted = sim.projected_gravity_b[:, 2] > self.cfg.max_tilt_gravity_z
-        lost = kp_err.mean(axis=1) > self.cfg.max_keypoint_err_m
+        height_err = np.abs(sim.keypoint_pos_w[..., 2] - ref_kp_w[..., 2])
+        lost = (height_err.max(axis=1) > self.cfg.max_keypoint_height_err_m) | (kp_err.mean(axis=1) > self.cfg.max_keypoint_err_m)
         terminated = fell | tilted | lost | info.failed
         time_out = ~terminated & ((self.time_s >= self.ref.duration_s[self.clip])
                                   | (self.episode_time_s >= self.cfg.episode_length_s))
