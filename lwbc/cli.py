@@ -61,6 +61,13 @@ def _export(args: argparse.Namespace) -> int:
     return run_export(policy=args.policy, onnx_path=args.onnx, as_json=args.json)
 
 
+def _eval(args: argparse.Namespace) -> int:
+    from lwbc.eval.cli import run_eval
+
+    return run_eval(suite=args.suite, policies=args.policy, out=args.out, commands=args.commands,
+                    motions=args.motions, resume=args.resume, as_json=args.json)
+
+
 def _train(args: argparse.Namespace) -> int:
     from lwbc.train.run import run_train_teacher
 
@@ -116,6 +123,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--onnx", required=True, help="output .onnx file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_export)
+
+    p = sub.add_parser("eval", help="run an evaluation suite for one or more policies")
+    p.add_argument("suite", help="suite file, or a shipped suite name (tracking, smoke)")
+    p.add_argument("--policy", action="append", required=True,
+                   help="checkpoint, .onnx export, shipped name, or test:reference / test:home (repeatable)")
+    p.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
+    p.add_argument("--out", default=None, help="result folder (default: eval/<suite name>)")
+    p.add_argument("--commands", default=None, help="text commands file (one per line) for a commands suite")
+    p.add_argument("--resume", action="store_true", help="keep the finished episodes in --out and run the rest")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_eval)
 
     p = sub.add_parser("train", help="train policies")
     tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT")

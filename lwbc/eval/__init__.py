@@ -1,0 +1,1 @@
+"""Evaluation: suite files, per-episode metrics, bootstrap statistics, and the suite runner."""

@@ -1,0 +1,173 @@
+"""``lwbc eval SUITE --policy CKPT [--policy CKPT2]``: run a suite, write the result folder, report.
+
+Result folder (``--out``, default ``eval/<suite name>``):
+
+- ``metrics.csv``: one row per (policy, episode, metric), appended as episodes finish, so an
+  interrupted run keeps what it finished and ``--resume`` runs only the rest;
+- ``run.json``: what the run is (suite file hash, policy hashes, motions, commands); ``--resume``
+  refuses a folder made by a different run;
+- ``summary.json``: format version, suite, policies with their checkpoint SHA-256, seeds, package
+  versions, and per policy the aggregates with bootstrap 95 % CIs (overall, easy / hard, per
+  clip or command), plus paired differences of every further policy against the first.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from dataclasses import asdict
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from lwbc.errors import LwbcError
+from lwbc.eval.policies import EvalPolicy, load_eval_policy
+from lwbc.eval.stats import BOOTSTRAP_SEED, CONFIDENCE, NUM_RESAMPLES, bootstrap_mean_ci, paired_difference
+from lwbc.eval.suite import SuiteCfg, load_suite
+
+SUMMARY_FORMAT_VERSION = 1
+VERSIONED_PACKAGES: tuple[str, ...] = ("lwbc", "numpy", "scipy", "mujoco", "torch", "pandas", "onnxruntime")
+
+
+def read_commands_file(path: str) -> list[str]:
+    """Text commands, one per line (blank lines and lines starting with '#' are skipped)."""
+    file = Path(path)
+    try:
+        lines = file.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as err:
+        raise LwbcError(f"{path}: cannot read the commands file ({err})") from err
+    commands = [line.strip() for line in lines if line.strip() and not line.strip().startswith("#")]
+    if not commands:
+        raise LwbcError(f"{path}: the commands file holds no command (one per line)")
+    return commands
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of the packages that decide the numbers."""
+    out: dict[str, str | None] = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _aggregates(rows: pd.DataFrame) -> dict[str, dict[str, Any]]:
+    return {metric: bootstrap_mean_ci(group["value"].to_numpy()).to_dict()
+            for metric, group in rows.groupby("metric", sort=False)}
+
+
+def summarise(rows: pd.DataFrame, policies: list[EvalPolicy]) -> dict[str, Any]:
+    """Aggregates per policy (overall, by difficulty, per item) and paired differences vs the first policy."""
+    out: dict[str, Any] = {"aggregates": {}, "comparisons": []}
+    for policy in policies:
+        mine = rows[rows["policy"] == policy.name]
+        out["aggregates"][policy.name] = {
+            "overall": _aggregates(mine),
+            "by_difficulty": {d: _aggregates(g) for d, g in mine.groupby("difficulty")},
+            "per_item": {item: _aggregates(g) for item, g in mine.groupby("item", sort=False)},
+        }
+    base = policies[0]
+    for other in policies[1:]:
+        diffs = {}
+        for metric in rows["metric"].unique():
+            table = rows[rows["metric"] == metric].pivot_table(index="episode", columns="policy", values="value")
+            if base.name in table and other.name in table:
+                diffs[metric] = paired_difference(table[other.name].to_numpy(), table[base.name].to_numpy()).to_dict()
+        out["comparisons"].append({"policy": other.name, "baseline": base.name, "difference": diffs})
+    return out
+
+
+def _run_identity(suite: SuiteCfg, policies: list[EvalPolicy], motions_id: str, commands: list[str] | None) -> dict:
+    text = Path(suite.source_path).read_bytes() if suite.source_path else b""
+    return {"suite_sha256": hashlib.sha256(text).hexdigest(),
+            "policies": [{"name": p.name, "sha256": p.sha256 or p.source} for p in policies],
+            "motions": motions_id, "commands": commands}
+
+
+def _unique_names(policies: list[EvalPolicy]) -> None:
+    seen: dict[str, int] = {}
+    for p in policies:
+        count = seen.get(p.name, 0)
+        seen[p.name] = count + 1
+        if count:
+            p.name = f"{p.name}_{count + 1}"
+
+
+def _headline(summary: dict[str, Any]) -> dict[str, Any]:
+    """Means per policy for the JSON line: overall, easy / hard and per item."""
+    def means(aggs: dict[str, Any]) -> dict[str, Any]:
+        return {metric: agg["mean"] for metric, agg in aggs.items()}
+
+    out = {}
+    for name, aggs in summary["aggregates"].items():
+        overall = {}
+        for metric, agg in aggs["overall"].items():
+            overall[metric] = agg["mean"]
+            overall[f"{metric}_ci"] = [agg["ci_low"], agg["ci_high"]]
+        out[name] = {"overall": overall,
+                     "by_difficulty": {d: means(a) for d, a in aggs["by_difficulty"].items()},
+                     "per_item": {i: means(a) for i, a in aggs["per_item"].items()}}
+    return out
+
+
+def run_eval(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
+             motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0) -> int:
+    """Run ``suite`` for every ``--policy``, write the result folder, print the summary; exit status."""
+    from lwbc.eval.runner import plan_episodes, run_suite
+    from lwbc.robot.g1 import make_g1_cfg
+    from lwbc.train.run import resolve_motions
+
+    cfg = load_suite(suite)
+    if not policies:
+        raise LwbcError("give at least one --policy (a checkpoint, an .onnx export, or test:reference / test:home)")
+    loaded = [load_eval_policy(spec) for spec in policies]
+    _unique_names(loaded)
+    command_list = read_commands_file(commands) if commands else None
+    clips, motions_id = resolve_motions(motions)
+    out_dir = Path(out) if out else Path("eval") / cfg.name
+    identity = _run_identity(cfg, loaded, motions_id, command_list)
+    run_file = out_dir / "run.json"
+    if (out_dir / "metrics.csv").exists() and not resume:
+        raise LwbcError(f"{out_dir} already holds results; pass --resume to finish them or choose another --out")
+    if resume and run_file.is_file() and json.loads(run_file.read_text()) != identity:
+        raise LwbcError(f"{out_dir} holds a different run (suite, policies, motions or commands differ); "
+                        "--resume needs the same arguments, or choose another --out")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run_file.write_text(json.dumps(identity, indent=2))
+    num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, command_list))
+    try:
+        rows = run_suite(cfg, clips, loaded, out_dir, resume, command_list, threads)
+    except KeyboardInterrupt:
+        print(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "
+              "to finish the rest", file=sys.stderr)
+        raise
+    summary = {"format_version": SUMMARY_FORMAT_VERSION,
+               "suite": {"name": cfg.name, "path": cfg.source_path, "sha256": identity["suite_sha256"],
+                         "config": asdict(cfg)},
+               "policies": [{"name": p.name, "kind": p.kind, "source": p.source, "sha256": p.sha256,
+                             "text_encoder": p.text_encoder} for p in loaded],
+               "motions": motions_id,
+               "seeds": {"seeds": cfg.episodes.seeds, "base_seed": cfg.episodes.base_seed,
+                         "bootstrap_seed": BOOTSTRAP_SEED},
+               "bootstrap": {"resamples": NUM_RESAMPLES, "confidence": CONFIDENCE, "unit": "episode"},
+               "package_versions": package_versions(),
+               "episodes_per_policy": num_episodes,
+               **summarise(rows, loaded)}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes,
+              "policies": _headline(summary)}
+    if as_json:
+        from lwbc.cli import print_json
+
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "package_versions", "summarise", "run_eval"]

@@ -1,0 +1,211 @@
+"""Policies as evaluation sees them: one interface over teacher, CVAE, MLP, ONNX and test policies.
+
+An :class:`EvalPolicy` is handed a :class:`~lwbc.train.task.TrackingTask` at the start of a batch
+of episodes (with each world's text command) and returns absolute joint PD targets every control
+step. The adapters hide how each kind is driven:
+
+- the teacher reads ``[teacher_state | reference]`` from the task and its raw output is a residual
+  on the reference joint angles, so its targets go through ``TrackingTask.targets_from_action``;
+- students read the proprio observation (their :class:`~lwbc.policies.students.StudentPolicy`
+  keeps the 10 Hz history itself) and the embedding of their command, encoded once per batch
+  with the text encoder the checkpoint names;
+- ``.onnx`` exports behave exactly like their checkpoints;
+- ``test:reference`` (PD targets = the reference joint angles, a perfect-knowledge baseline) and
+  ``test:home`` (hold the home pose) need no checkpoint, for smoke runs and tests.
+
+Loading checks the checkpoint's observation/action contract against this lwbc's, so a policy
+trained for other layouts fails with one message instead of silently producing nonsense.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from lwbc.errors import LwbcError, choices_message
+
+if TYPE_CHECKING:
+    from lwbc.policies.checkpoint import Policy
+    from lwbc.text.encoders import TextEncoder
+    from lwbc.train.task import TrackingTask
+
+TEST_POLICIES: tuple[str, ...] = ("test:reference", "test:home")
+
+
+class EvalPolicy:
+    """Base adapter: ``start(task, commands)`` once per batch, then ``targets(task)`` every step."""
+
+    kind: str = "test"
+    needs_text: bool = False
+    needs_reference: bool = False
+
+    def __init__(self, name: str, source: str, sha256: str | None, text_encoder: str | None = None) -> None:
+        self.name = name
+        """Label used in the result files."""
+        self.source = source
+        """The file (or test policy name) it came from."""
+        self.sha256 = sha256
+        """SHA-256 of the file's bytes (None for test policies)."""
+        self.text_encoder = text_encoder
+        """Id of the text encoder a student uses (None otherwise)."""
+
+    def start(self, task: TrackingTask, commands: list[str]) -> None:
+        """Forget all per-world state before a new batch of episodes (one command per world)."""
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """Absolute joint PD targets (N, 27) for the task's current state."""
+        raise NotImplementedError
+
+
+class ReferencePolicy(EvalPolicy):
+    """PD targets = the reference joint angles of the next step (the teacher's zero action)."""
+
+    needs_reference = True
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """Reference joint angles of the next instant."""
+        return task.targets_from_action(np.zeros((task.num_envs, task.num_actions)))
+
+
+class HomePolicy(EvalPolicy):
+    """Hold the home pose whatever happens (a policy that ignores every input)."""
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """The home joint angles for every world."""
+        return np.tile(task.home, (task.num_envs, 1))
+
+
+class TeacherEval(EvalPolicy):
+    """A teacher (torch or ONNX): residual on the reference angles, driven through the task."""
+
+    kind = "teacher"
+    needs_reference = True
+
+    def __init__(self, policy: Policy, name: str, source: str, sha256: str | None) -> None:
+        super().__init__(name, source, sha256)
+        self.policy = policy
+        self._offset = np.asarray(policy.contract.action_offset_rad, np.float32).astype(np.float64)
+        self._scale = np.asarray(policy.contract.action_scale, np.float32).astype(np.float64)
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """Reference angles of the next step + the contract's scale x the teacher's raw output."""
+        obs = task.observation()
+        split = self.policy.meta["arch"]["state_dim"]
+        module = getattr(self.policy, "module", None)
+        if module is not None:
+            import torch
+
+            with torch.inference_mode():
+                raw = module(torch.from_numpy(obs[:, :split]), torch.from_numpy(obs[:, split:])).numpy()
+        else:
+            # an ONNX graph outputs home + scale * raw: invert the affine map to recover raw
+            out = self.policy.act({"teacher_state": obs[:, :split], "reference": obs[:, split:]})
+            raw = (np.asarray(out, np.float64) - self._offset) / self._scale
+        return task.targets_from_action(np.asarray(raw, np.float64))
+
+
+class StudentEval(EvalPolicy):
+    """A CVAE or MLP student (torch or ONNX) following one text command per world."""
+
+    needs_text = True
+
+    def __init__(self, policy: Policy, encoder: TextEncoder, name: str, source: str, sha256: str | None) -> None:
+        super().__init__(name, source, sha256, text_encoder=encoder.id)
+        self.policy = policy
+        self.kind = policy.kind
+        self.encoder = encoder
+        self._text_emb: np.ndarray | None = None
+
+    def start(self, task: TrackingTask, commands: list[str]) -> None:
+        """Restart the history and encode the commands once for the whole batch."""
+        if len(commands) != task.num_envs:
+            raise LwbcError(f"{self.source}: {len(commands)} commands for {task.num_envs} worlds")
+        self.policy.reset(None)
+        self._text_emb = np.ascontiguousarray(self.encoder.encode(list(commands)), np.float32)
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """The student's joint targets from proprio (history kept by the policy) and the command."""
+        if self._text_emb is None:
+            raise LwbcError(f"{self.source}: start() must be called before targets()")
+        return np.asarray(self.policy.act({"proprio": task.sim.proprio_obs(), "text_emb": self._text_emb}),
+                          np.float64)
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _as_tuples(value: object) -> object:
+    return tuple(_as_tuples(v) for v in value) if isinstance(value, (list, tuple)) else value
+
+
+def check_contract(meta: dict[str, Any]) -> None:
+    """Raise unless the checkpoint's observation/action contract is the one this lwbc produces."""
+    from lwbc.policies.checkpoint import contract_of, make_contract
+
+    source = meta.get("source", "checkpoint")
+    got, want = contract_of(meta), make_contract()
+    needed = ("teacher_state", "reference") if meta["kind"] == "teacher" else ("proprio",)
+    checks: list[tuple[str, object, object]] = [("joint_names", got.joint_names, want.joint_names),
+                                               ("control_rate_hz", got.control_rate_hz, want.control_rate_hz)]
+    if meta["kind"] != "teacher":
+        checks += [("history_rate_hz", got.history_rate_hz, want.history_rate_hz),
+                   ("history_steps", got.history_steps, want.history_steps)]
+    checks += [(f"layouts.{k}", got.layouts.get(k), want.layouts[k]) for k in needed]
+    for what, have, expected in checks:
+        if _as_tuples(have) != _as_tuples(expected):
+            raise LwbcError(f"{source}: observation contract does not match this lwbc: {what} is {have}, "
+                            f"expected {expected} (the policy was trained for another observation layout)")
+
+
+def encoder_for(meta: dict[str, Any]) -> TextEncoder:
+    """Build the text encoder a student checkpoint names (``minilm``, ``clip`` or ``hashing:<dim>``)."""
+    from lwbc.text.encoders import TEXT_ENCODER_NAMES, check_encoder_matches, make_text_encoder
+
+    want = meta.get("text_encoder") or {}
+    family, _, detail = str(want.get("id", "")).partition(":")
+    if family not in TEXT_ENCODER_NAMES:
+        raise LwbcError(f"{meta.get('source', 'checkpoint')}: " + choices_message("text encoder", want.get("id"),
+                                                                               TEXT_ENCODER_NAMES))
+    encoder = make_text_encoder(family, dim=int(want["dim"])) if family == "hashing" else make_text_encoder(family)
+    check_encoder_matches(meta, encoder)
+    return encoder
+
+
+def load_eval_policy(spec: str) -> EvalPolicy:
+    """A checkpoint path, shipped name, ``.onnx`` export or test policy name as an :class:`EvalPolicy`."""
+    from lwbc.policies.checkpoint import KINDS, load_policy, read_checkpoint, resolve_checkpoint
+
+    if spec.startswith("test:"):
+        classes = {"test:reference": ReferencePolicy, "test:home": HomePolicy}
+        if spec not in classes:
+            raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))
+        return classes[spec](spec, spec, None)
+    if spec.endswith(".onnx"):
+        from lwbc.policies.export import read_onnx_meta
+
+        meta = read_onnx_meta(spec)
+        path = Path(spec)
+    else:
+        path = resolve_checkpoint(spec)
+        meta, _ = read_checkpoint(path)
+    if meta.get("kind") not in KINDS:
+        raise LwbcError(f"{path}: " + choices_message("policy kind", meta.get("kind"), KINDS))
+    check_contract(meta)
+    name, sha = path.stem, file_sha256(path)
+    if meta["kind"] == "teacher":
+        return TeacherEval(load_policy(path), name, str(path), sha)
+    encoder = encoder_for(meta)
+    return StudentEval(load_policy(path, encoder=encoder), encoder, name, str(path), sha)
+
+
+__all__ = ["TEST_POLICIES", "EvalPolicy", "ReferencePolicy", "HomePolicy", "TeacherEval", "StudentEval",
+           "file_sha256", "check_contract", "encoder_for", "load_eval_policy"]

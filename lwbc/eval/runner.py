@@ -1,0 +1,267 @@
+"""Run a suite's episodes for one policy on the batched tracking task, writing rows as they finish.
+
+Episodes are (clip or command) x seed, seed-major. They run in batches of at most
+``max_worlds`` worlds, one world per episode, in one :class:`~lwbc.train.task.TrackingTask`
+whose simulator seed is ``base_seed + batch index``: the batches are fixed by the suite alone,
+so the same suite with the same seeds gives identical metrics, and a resumed run reruns a
+partly finished batch exactly. Every world starts at its clip's first frame (reference-state
+initialisation at t = 0) and is never reset automatically: an episode ends at its planned
+length or at the task's first termination (fall, tilt, lost tracking, simulator failure).
+Finished worlds keep stepping with the batch but are no longer recorded.
+
+Root-relative keypoint errors use the pelvis position after the step, while the keypoint sensors
+describe the state one physics step (5 ms) earlier; at walking speed that offsets the root by a
+few millimetres.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from lwbc.errors import LwbcError
+from lwbc.eval import metrics as M
+from lwbc.eval.policies import EvalPolicy
+from lwbc.eval.suite import SuiteCfg
+from lwbc.robot.g1 import make_g1_cfg
+from lwbc.sim.randomization import TERMS, RandomizationCfg, make_randomization_cfg
+from lwbc.train.task import TaskCfg, TrackingTask
+
+CSV_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficulty", "seed", "command",
+                                "steps", "terminated", "metric", "value")
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One planned episode."""
+
+    episode_id: str
+    """Unique within the suite: ``<item>#s<seed>``."""
+    item: str
+    """The clip name or the command text."""
+    clip_index: int
+    """Index of the clip it starts from (and, for clip episodes, is scored against)."""
+    clip: str
+    difficulty: str
+    seed: int
+    """Seed index (0 .. seeds - 1)."""
+    command: str
+    """Text command for students (a clip's first caption; '' when the clip has none)."""
+    steps: int
+    """Planned length in control steps."""
+
+
+class _EpisodeTask(TrackingTask):
+    """The tracking task with automatic resets switched off after construction."""
+
+    def __init__(self, cfg: TaskCfg, clips: list) -> None:
+        self._auto_reset = True
+        super().__init__(cfg, clips)
+        self._auto_reset = False
+
+    def reset(self, world_ids: np.ndarray, clip: np.ndarray | None = None, time_s: np.ndarray | None = None) -> None:
+        """Explicit resets only: the step's reset of finished worlds is skipped."""
+        if clip is None and time_s is None and not self._auto_reset:
+            return
+        super().reset(world_ids, clip, time_s)
+
+
+def make_suite_randomization(suite: SuiteCfg) -> RandomizationCfg:
+    """The suite's perturbations as a randomisation config (push range scaled by ``push_scale``)."""
+    p = suite.perturbations
+    disable = tuple(t for t in TERMS if t != "push") if not p.randomization else ()
+    if not p.pushes:
+        disable += ("push",)
+    low, high = RandomizationCfg().push_vel_m_per_s
+    mid, half = (low + high) / 2.0, (high - low) / 2.0
+    return make_randomization_cfg(enabled=True, scale=p.randomization_scale, disable=disable,
+                                  push_vel_m_per_s=(mid - p.push_scale * half, mid + p.push_scale * half),
+                                  push_interval_s=p.push_interval_s)
+
+
+def plan_episodes(suite: SuiteCfg, clips: list, dt_s: float, commands: list[str] | None = None) -> list[Episode]:
+    """Every episode of the suite, seed-major, in a fixed order."""
+    ep = suite.episodes
+    names = [c.name for c in clips]
+    where = suite.source_path or suite.name
+
+    def clip_index(name: str) -> int:
+        if name not in names:
+            shown = ", ".join(names[:20]) + (" ..." if len(names) > 20 else "")
+            raise LwbcError(f"{where}: clip {name!r} is not in the motion library; clips: {shown}")
+        return names.index(name)
+
+    def first_caption(i: int) -> str:
+        captions = getattr(clips[i], "captions", ()) or ()
+        return str(captions[0]) if len(captions) else ""
+
+    fixed_steps = max(1, int(round(ep.length_s / dt_s))) if ep.length_s > 0 else 0
+    if ep.source == "clips":
+        if commands:
+            raise LwbcError("--commands applies to suites whose [episodes] source is 'commands'; "
+                            f"{where} runs clips")
+        items = [(names[i], i, first_caption(i)) for i in map(clip_index, ep.clips or names)]
+    else:
+        texts = list(commands) if commands else list(ep.commands)
+        if not texts:
+            raise LwbcError(f"{where}: a 'commands' suite needs commands (in [episodes] commands or --commands FILE)")
+        start = clip_index(ep.start_clip) if ep.start_clip else 0
+        items = [(text, start, text) for text in texts]
+    out = []
+    for seed in range(ep.seeds):
+        for item, i, command in items:
+            duration_s = (len(clips[i].joint_pos) - 1) / float(clips[i].fps)
+            steps = fixed_steps or max(1, int(math.ceil(duration_s / dt_s - 1e-9)))
+            out.append(Episode(f"{item}#s{seed}", item, i, names[i], str(clips[i].difficulty), seed, command, steps))
+    return out
+
+
+def batches(episodes: list[Episode], max_worlds: int) -> list[list[Episode]]:
+    """Consecutive batches of at most ``max_worlds`` episodes (batch k gets seed base_seed + k)."""
+    return [episodes[i:i + max_worlds] for i in range(0, len(episodes), max_worlds)]
+
+
+def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], terminated: bool, steps: int,
+                    dt_s: float) -> dict[str, float]:
+    """The suite's metrics of one recorded episode (arrays with a leading time axis)."""
+    kp, kp_ref = rec["kp"], rec["kp_ref"]
+    funcs: dict[str, Callable[[], float]] = {
+        "success": lambda: M.compute_success(terminated),
+        "stability": lambda: M.compute_stability(terminated, steps),
+        "motion_quality": lambda: M.compute_motion_quality(kp, kp_ref, rec["q"], rec["q_ref"]),
+        "keypoint_error_mm": lambda: M.compute_keypoint_error_mm(kp, kp_ref),
+        "root_keypoint_error_mm": lambda: M.compute_root_relative_keypoint_error_mm(kp, kp_ref, rec["root"],
+                                                                                   rec["root_ref"]),
+        "joint_error_rad": lambda: M.compute_joint_error_rad(rec["q"], rec["q_ref"]),
+        "velocity_error_m_per_s": lambda: M.compute_velocity_error(kp, kp_ref, dt_s),
+        "acceleration_error_m_per_s2": lambda: M.compute_acceleration_error(kp, kp_ref, dt_s),
+        "jerk_m_per_s3": lambda: M.compute_jerk(kp, dt_s),
+        "foot_sliding_m_per_s": lambda: M.compute_foot_sliding(rec["foot_vel"], rec["foot_force"]),
+    }
+    return {name: funcs[name]() for name in names}
+
+
+def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Episode], seed: int,
+              threads: int = 0) -> Iterator[tuple[Episode, int, bool, dict[str, float]]]:
+    """Run one batch; yield ``(episode, steps, terminated, metrics)`` as each episode ends."""
+    n = len(batch)
+    reference_free = suite.episodes.source == "commands"
+    if policy.needs_reference and reference_free:
+        raise LwbcError(f"{policy.source}: a {policy.kind} policy tracks a reference clip; suite "
+                        f"{suite.name!r} runs text commands (use a student)")
+    if policy.needs_text and any(not e.command for e in batch):
+        missing = next(e.clip for e in batch if not e.command)
+        raise LwbcError(f"clip {missing!r} has no caption, so the student {policy.source} has no command for it")
+    cfg = TaskCfg(num_envs=n, seed=seed, threads=threads, randomization=make_suite_randomization(suite),
+                  episode_length_s=1e9, curriculum=False,
+                  max_keypoint_err_m=math.inf if reference_free else TaskCfg.max_keypoint_err_m)
+    task = _EpisodeTask(cfg, clips)
+    try:
+        task.reset(np.arange(n), clip=np.array([e.clip_index for e in batch]), time_s=np.zeros(n))
+        policy.start(task, [e.command for e in batch])
+        planned = np.array([e.steps for e in batch])
+        horizon = int(planned.max())
+        k, f = task.sim.keypoint_pos_w.shape[1], task.sim.foot_contact_force.shape[1]
+        rec = {"kp": np.zeros((n, horizon, k, 3)), "kp_ref": np.zeros((n, horizon, k, 3)),
+               "q": np.zeros((n, horizon, task.num_actions)), "q_ref": np.zeros((n, horizon, task.num_actions)),
+               "root": np.zeros((n, horizon, 3)), "root_ref": np.zeros((n, horizon, 3)),
+               "foot_vel": np.zeros((n, horizon, f, 3)), "foot_force": np.zeros((n, horizon, f))}
+        active = np.ones(n, dtype=bool)
+        steps = np.zeros(n, dtype=np.int64)
+        for t in range(horizon):
+            result = task.step_targets(policy.targets(task))
+            sim = task.sim
+            ref = task.ref.frame(task.clip, task.time_s)
+            offset = task.ref_offset_w
+            for key, value in (("kp", sim.keypoint_pos_w), ("kp_ref", ref.keypoint_pos_w + offset[:, None, :]),
+                               ("q", sim.joint_pos), ("q_ref", ref.joint_pos), ("root", sim.base_pos_w),
+                               ("root_ref", ref.root_pos_w + offset), ("foot_vel", sim.foot_lin_vel_w),
+                               ("foot_force", sim.foot_contact_force)):
+                rec[key][:, t] = value
+            steps[active] += 1
+            ended = active & (result.terminated | (steps >= planned))
+            for w in np.flatnonzero(ended):
+                s = int(steps[w])
+                one = {key: value[w, :s] for key, value in rec.items()}
+                term = bool(result.terminated[w])
+                yield batch[w], s, term, episode_metrics(suite.metrics.names, one, term, s, task.dt_s)
+            active &= ~ended
+            if not active.any():
+                break
+    finally:
+        task.close()
+
+
+def episode_rows(policy_name: str, episode: Episode, steps: int, terminated: bool,
+                 values: dict[str, float]) -> list[dict[str, object]]:
+    """The ``metrics.csv`` rows of one finished episode (one per metric)."""
+    base = {"policy": policy_name, "episode": episode.episode_id, "item": episode.item, "clip": episode.clip,
+            "difficulty": episode.difficulty, "seed": episode.seed, "command": episode.command,
+            "steps": steps, "terminated": terminated}
+    return [{**base, "metric": name, "value": float(value)} for name, value in values.items()]
+
+
+def _read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
+    """Rows of episodes whose every metric was written (a row cut off by Ctrl-C is dropped)."""
+    if not csv_path.is_file():
+        return pd.DataFrame(columns=list(CSV_COLUMNS))
+    try:
+        rows = pd.read_csv(csv_path, on_bad_lines="skip", keep_default_na=False,
+                           dtype={"command": str, "item": str, "clip": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise LwbcError(f"{csv_path}: cannot read the finished episodes to resume ({err})") from err
+    if list(rows.columns) != list(CSV_COLUMNS):
+        raise LwbcError(f"{csv_path}: not a metrics file of this lwbc (columns {list(rows.columns)})")
+    rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
+    rows = rows[rows["metric"].isin(metric_names) & rows["value"].notna()]
+    complete = rows.groupby(["policy", "episode"])["metric"].transform("nunique") == len(metric_names)
+    return rows[complete].drop_duplicates(["policy", "episode", "metric"])
+
+
+def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, resume: bool,
+              commands: list[str] | None = None, threads: int = 0) -> pd.DataFrame:
+    """Run every episode for every policy; append rows to ``out_dir/metrics.csv`` as episodes end.
+
+    With ``resume`` the episodes already in ``metrics.csv`` are kept and only the rest run (a
+    partly finished batch is rerun whole, deterministically, and only its missing rows written).
+    Returns all rows.
+    """
+    from tqdm import tqdm
+
+    if suite.recording.mcap:
+        raise LwbcError(f"{suite.source_path or suite.name}: [recording] mcap = true, but MCAP recording of "
+                        "suite episodes is not available in this lwbc yet; set mcap = false")
+    csv_path = out_dir / "metrics.csv"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done = _read_done(csv_path, suite.metrics.names) if resume else pd.DataFrame(columns=list(CSV_COLUMNS))
+    done.to_csv(csv_path, index=False)  # rewritten whole: drops any row cut off mid-write
+    finished = set(zip(done["policy"], done["episode"]))
+    dt_s = 1.0 / make_g1_cfg().control_hz
+    episodes = plan_episodes(suite, clips, dt_s, commands)
+    groups = batches(episodes, suite.episodes.max_worlds)
+    total = len(episodes) * len(policies)
+    with tqdm(total=total, initial=len(finished), desc=f"eval {suite.name}", unit="episode",
+              file=sys.stderr, dynamic_ncols=True) as bar:
+        for policy in policies:
+            for index, batch in enumerate(groups):
+                if all((policy.name, e.episode_id) in finished for e in batch):
+                    continue
+                seed = suite.episodes.base_seed + index
+                for episode, steps, term, values in run_batch(suite, clips, policy, batch, seed, threads):
+                    if (policy.name, episode.episode_id) in finished:
+                        continue
+                    rows = pd.DataFrame(episode_rows(policy.name, episode, steps, term, values), columns=list(CSV_COLUMNS))
+                    rows.to_csv(csv_path, mode="a", header=False, index=False)
+                    finished.add((policy.name, episode.episode_id))
+                    bar.update(1)
+    return _read_done(csv_path, suite.metrics.names)
+
+
+__all__ = ["CSV_COLUMNS", "Episode", "make_suite_randomization", "plan_episodes", "batches", "episode_metrics",
+           "run_batch", "episode_rows", "run_suite"]

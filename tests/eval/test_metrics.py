@@ -1,0 +1,93 @@
+"""Metric kernels on synthetic trajectories with hand-computed values."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lwbc.errors import LwbcError
+from lwbc.eval import metrics as M
+
+
+def _kp(t: int = 5, k: int = 7) -> np.ndarray:
+    return np.random.default_rng(0).normal(size=(t, k, 3))
+
+
+def test_motion_quality_perfect_tracking_is_one() -> None:
+    """Identical trajectories must score the top of the (0, 1] range."""
+    kp, q = _kp(), np.zeros((5, 27))
+    assert M.compute_motion_quality(kp, kp, q, q) == pytest.approx(1.0)
+
+
+def test_motion_quality_hand_computed() -> None:
+    """1 m on one keypoint and 2 rad on one joint give 0.5 e^-1/2 + 0.5 e^-1 (the reward kernels)."""
+    kp, q = _kp(), np.zeros((5, 27))
+    kp_err, q_err = kp.copy(), q.copy()
+    kp_err[:, 2, 0] += 1.0
+    q_err[:, 4] += 2.0
+    expected = 0.5 * math.exp(-0.5) + 0.5 * math.exp(-1.0)
+    assert M.compute_motion_quality(kp_err, kp, q_err, q) == pytest.approx(expected)
+
+
+def test_keypoint_error_in_millimetres() -> None:
+    """A (3, 4, 0) cm offset on every keypoint is 50 mm."""
+    kp = _kp()
+    assert M.compute_keypoint_error_mm(kp + np.array([0.03, 0.04, 0.0]), kp) == pytest.approx(50.0)
+
+
+def test_root_relative_error_ignores_whole_body_drift() -> None:
+    """Shifting root and keypoints together is drift, not a pose error."""
+    kp, root = _kp(), np.zeros((5, 3))
+    shift = np.array([1.0, -2.0, 0.5])
+    assert M.compute_root_relative_keypoint_error_mm(kp + shift, kp, root + shift, root) == pytest.approx(0.0)
+    assert M.compute_keypoint_error_mm(kp + shift, kp) > 2000
+
+
+def test_joint_error_is_mean_absolute_radians() -> None:
+    """Errors +0.2 and -0.4 on two of four joints average to 0.15 rad."""
+    q = np.zeros((3, 4))
+    err = q.copy()
+    err[:, 0], err[:, 1] = 0.2, -0.4
+    assert M.compute_joint_error_rad(err, q) == pytest.approx(0.15)
+
+
+def test_velocity_and_acceleration_error() -> None:
+    """A keypoint moving at 1 m/s against a static reference: 1 m/s velocity error, no acceleration error."""
+    t = np.arange(10) * 0.02
+    ref = np.zeros((10, 1, 3))
+    moving = ref.copy()
+    moving[:, 0, 0] = t
+    assert M.compute_velocity_error(moving, ref, 0.02) == pytest.approx(1.0)
+    assert M.compute_acceleration_error(moving, ref, 0.02) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_jerk_of_a_cubic() -> None:
+    """x = t^3 has a constant third derivative of 6 m/s^3."""
+    t = np.arange(20) * 0.02
+    kp = np.zeros((20, 1, 3))
+    kp[:, 0, 0] = t**3
+    assert M.compute_jerk(kp, 0.02) == pytest.approx(6.0, rel=1e-6)
+
+
+def test_foot_sliding_counts_only_loaded_feet() -> None:
+    """A swinging foot moving fast is not sliding; the loaded foot's 0.1 m/s is."""
+    vel = np.zeros((4, 2, 3))
+    vel[:, 0, 0] = 0.1   # left foot loaded, sliding
+    vel[:, 1, 1] = 3.0   # right foot in the air
+    force = np.stack([np.full(4, 300.0), np.zeros(4)], axis=1)
+    assert M.compute_foot_sliding(vel, force) == pytest.approx(0.1)
+    assert M.compute_foot_sliding(vel, np.zeros((4, 2))) == 0.0
+
+
+def test_success_and_stability() -> None:
+    """Stability needs both no termination and at least 1,000 steps."""
+    assert M.compute_success(False) == 1.0 and M.compute_success(True) == 0.0
+    assert M.compute_stability(False, 1000) == 1.0
+    assert M.compute_stability(False, 999) == 0.0
+    assert M.compute_stability(True, 2000) == 0.0
+
+
+def test_mismatched_shapes_raise() -> None:
+    """A reference of another length is a bug in the caller: one clear error."""
+    with pytest.raises(LwbcError, match="same shape|share one shape"):
+        M.compute_keypoint_error_mm(_kp(5), _kp(6))
