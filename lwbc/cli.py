@@ -68,6 +68,16 @@ def _eval(args: argparse.Namespace) -> int:
                     motions=args.motions, resume=args.resume, as_json=args.json)
 
 
+def _train_student(args: argparse.Namespace) -> int:
+    from lwbc.train.student_run import run_train_student
+
+    return run_train_student(teacher=args.teacher, arch=args.arch, encoder=args.encoder, preset=args.preset,
+                             motions=args.motions, out=args.out, iterations=args.iterations,
+                             relative_tracking=not args.no_relative_tracking, resume=args.resume,
+                             num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
+                             no_randomization=args.no_randomization, as_json=args.json)
+
+
 def _train(args: argparse.Namespace) -> int:
     from lwbc.train.run import run_train_teacher
 
@@ -148,6 +158,22 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(handler=_train)
+    st = tsub.add_parser("student", help="DAgger distillation of a teacher into a text-conditioned CVAE / MLP student")
+    st.add_argument("--teacher", required=True, help="teacher checkpoint (teacher.pt written by `lwbc train teacher`)")
+    st.add_argument("--arch", default="cvae", choices=("cvae", "mlp"), help="student architecture")
+    st.add_argument("--encoder", default="minilm", choices=("minilm", "clip", "hashing"), help="text encoder")
+    st.add_argument("--preset", default="compact", choices=("paper", "compact"), help="width preset")
+    st.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
+    st.add_argument("--out", required=True, help="run folder (TensorBoard logs, checkpoints, <arch>.pt)")
+    st.add_argument("--iterations", type=int, default=1000, help="total DAgger iterations of the run")
+    st.add_argument("--no-relative-tracking", action="store_true", help="track absolute positions (No-Rel ablation)")
+    st.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    st.add_argument("--envs", type=int, default=64, help="parallel worlds")
+    st.add_argument("--seed", type=int, default=0, help="random seed")
+    st.add_argument("--save-interval", type=int, default=25, help="iterations between checkpoints")
+    st.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
+    st.add_argument("--json", action="store_true", help="print one JSON object")
+    st.set_defaults(handler=_train_student)
 
     p = sub.add_parser("motion", help="build and inspect motion libraries")
     msub = p.add_subparsers(dest="motion_command", required=True, metavar="ACTION")

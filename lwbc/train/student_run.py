@@ -1,0 +1,77 @@
+"""``lwbc train student``: distil a teacher checkpoint into a CVAE or MLP student with DAgger."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from lwbc.errors import LwbcError, choices_message
+from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS
+from lwbc.text.encoders import TEXT_ENCODER_NAMES
+
+
+def teacher_action_scale(teacher: str) -> float:
+    """The residual scale (rad) the teacher checkpoint was trained with."""
+    from lwbc.policies.checkpoint import read_checkpoint
+
+    meta, _ = read_checkpoint(teacher)
+    if meta["kind"] != "teacher":
+        raise LwbcError(f"{meta['source']}: is a {meta['kind']} checkpoint; --teacher needs a teacher "
+                        "checkpoint (the teacher.pt written by `lwbc train teacher`)")
+    return float(meta["contract"]["action_scale"][0])
+
+
+def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motions: str, out: str,
+                      iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
+                      num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
+                      as_json: bool = False, **overrides: Any) -> int:
+    """Train (or continue) a student by DAgger from ``teacher``; returns the process exit status.
+
+    Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final
+    student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
+    """
+    from lwbc.text.encoders import make_text_encoder
+    from lwbc.train.run import resolve_motions
+    from lwbc.train.student import StudentTrainer, make_student_train_cfg
+
+    if arch not in STUDENT_ARCHS:
+        raise LwbcError(choices_message("student arch", arch, STUDENT_ARCHS))
+    if preset not in PRESET_NAMES:
+        raise LwbcError(choices_message("width preset", preset, PRESET_NAMES))
+    if encoder not in TEXT_ENCODER_NAMES:
+        raise LwbcError(choices_message("text encoder", encoder, TEXT_ENCODER_NAMES))
+    if iterations < 1:
+        raise LwbcError(f"--iterations must be at least 1, got {iterations}")
+    scale = teacher_action_scale(teacher)
+    clips, motions_id = resolve_motions(motions)
+    text_encoder = make_text_encoder(encoder)
+    cfg = make_student_train_cfg(arch=arch, preset=preset, num_envs=num_envs, seed=seed,
+                                 randomize=not no_randomization, action_scale_rad=scale,
+                                 relative_tracking=relative_tracking, save_interval=save_interval, **overrides)
+    out_dir = Path(out)
+    trainer = StudentTrainer(cfg, clips, teacher, text_encoder, out_dir, motions_id)
+    try:
+        latest = trainer.latest_checkpoint()
+        if resume and latest is not None:
+            trainer.load(latest)
+            print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)
+        elif latest is not None and not resume:
+            raise LwbcError(f"{out_dir} already holds a run (latest {latest.name}); pass --resume or a new --out")
+        history = trainer.train(iterations)
+        ckpt = trainer.export_policy(out_dir / f"{arch}.pt")
+    finally:
+        trainer.close()
+    last = history[-1] if history else {}
+    result = {"iterations": trainer.iteration, "checkpoint": str(ckpt), "arch": arch, "preset": preset,
+              "text_encoder": text_encoder.id, "relative_tracking": relative_tracking,
+              "loss": last.get("loss"), "kl": last.get("kl"), "action_err_rad": last.get("action_err_rad"),
+              "steps_per_s": last.get("steps_per_s")}
+    if as_json:
+        from lwbc.cli import print_json
+
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2))
+    return 0

@@ -1,0 +1,226 @@
+"""DAgger distillation on tiny clips: labels, the acting policy, learning, relative tracking, resume, export."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lwbc.errors import LwbcError
+from lwbc.text import make_text_encoder
+from lwbc.train.student import RelativeTracker, StudentTrainer, make_student_train_cfg
+from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
+
+
+@pytest.fixture(scope="module")
+def teacher_ckpt(tiny_clips, tmp_path_factory) -> str:
+    out = tmp_path_factory.mktemp("teacher")
+    cfg = make_teacher_train_cfg(num_envs=4, seed=0, num_steps_per_env=8, num_mini_batches=2, num_learning_epochs=1)
+    trainer = TeacherTrainer(cfg, tiny_clips, out / "run", "tiny")
+    trainer.train(1, progress=False)
+    path = trainer.export_policy(out / "teacher.pt")
+    trainer.close()
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def captioned_clips(tiny_clips) -> list:
+    clips = []
+    for clip, texts in zip(tiny_clips, [("a robot waves", "wave the left arm"), ("sway side to side", "rock gently")]):
+        clip = copy.copy(clip)
+        clip.captions = texts
+        clip.difficulty = "easy"  # the curriculum starts on easy clips only; both should be drawn
+        clips.append(clip)
+    return clips
+
+
+def _cfg(arch: str = "cvae", **overrides: object):
+    kw = dict(num_envs=4, seed=0, steps_per_iteration=8, buffer_capacity=96, batch_size=32, save_interval=2,
+              torch_threads=1)
+    kw.update(overrides)
+    return make_student_train_cfg(arch, "compact", **kw)
+
+
+def _trainer(tiny_clips, teacher_ckpt, out, arch: str = "cvae", encoder=None, **overrides: object) -> StudentTrainer:
+    return StudentTrainer(_cfg(arch, **overrides), tiny_clips, teacher_ckpt, encoder or make_text_encoder("hashing"),
+                          out, "tiny")
+
+
+def test_labels_are_the_teachers_absolute_targets_in_raw_units(tiny_clips, teacher_ckpt, tmp_path) -> None:
+    """The buffer pairs each visited state with the teacher's reference-residual targets."""
+    tr = _trainer(tiny_clips, teacher_ckpt, tmp_path, relative_tracking=False)
+    obs = torch.from_numpy(tr.task.observation())
+    with torch.no_grad():
+        raw = tr.teacher(obs[:, :175], obs[:, 175:]).numpy().astype(np.float64)
+    expected = (tr.task.targets_from_action(raw) - tr._offset) / tr._scale
+    tr.collect_step()
+    assert len(tr.buffer) == 4
+    assert np.allclose(tr.buffer.oldest_first()["teacher_action"], expected, atol=1e-5)
+    tr.close()
+
+
+def test_the_student_acts_unless_beta_hands_control_to_the_teacher(tiny_clips, teacher_ckpt, tmp_path) -> None:
+    """DAgger steps the worlds with the student's targets; beta = 1 applies the teacher's instead."""
+    applied = {}
+    for beta in (0.0, 1.0):
+        tr = _trainer(tiny_clips, teacher_ckpt, tmp_path / str(beta))
+        tr.collect_step(beta=beta)
+        label_rad = tr._offset + tr._scale * tr.buffer.oldest_first()["teacher_action"]
+        applied[beta] = np.abs(tr.task.sim.last_targets - label_rad).max()
+        tr.close()
+    assert applied[1.0] < 1e-5 < applied[0.0]
+
+
+@pytest.mark.parametrize("arch", ["cvae", "mlp"])
+def test_loss_decreases_over_updates_on_a_fixed_batch(tiny_clips, teacher_ckpt, tmp_path, arch) -> None:
+    """The distillation loss and its gradient step actually fit the teacher's actions."""
+    tr = _trainer(tiny_clips, teacher_ckpt, tmp_path, arch=arch, learning_rate=1e-3)
+    for _ in range(8):
+        tr.collect_step()
+    batch = tr.buffer.sample(32, np.random.default_rng(0))
+    torch.manual_seed(0)
+    losses = [tr.update_on_batch(batch) for _ in range(15)]
+    assert losses[-1]["action_mse"] < 0.5 * losses[0]["action_mse"]
+    assert (losses[0]["kl"] > 0) == (arch == "cvae")
+    tr.close()
+
+
+def test_relative_tracker_reanchors_to_the_displacement_a_window_ago() -> None:
+    """offset(t) = d(t - window), with the reset state standing in early in the episode."""
+    tracker = RelativeTracker(2, window_steps=3, every_step=True)
+    tracker.reset(np.arange(2), np.zeros((2, 2)))
+    diffs = [np.array([[0.1 * k, 0.0], [0.0, -0.2 * k]]) for k in range(1, 8)]
+    offsets = [tracker.update(d) for d in diffs]
+    assert np.allclose(offsets[2], 0.0)         # fewer than 3 steps since reset: the reset state
+    assert np.allclose(offsets[6], diffs[3])    # 3 steps back
+    held = RelativeTracker(1, window_steps=3, every_step=False)
+    held.reset(np.arange(1), np.zeros((1, 2)))
+    got = [held.update(np.array([[float(k), 0.0]]))[0, 0] for k in range(1, 8)]
+    assert got == [0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 4.0]  # renewed once per window
+
+
+@pytest.mark.parametrize("relative", [True, False])
+def test_a_drifting_robots_reference_follows_it_only_with_relative_tracking(tiny_clips, teacher_ckpt, tmp_path,
+                                                                          relative) -> None:
+    """Relative tracking re-anchors the teacher's reference to where the robot went (No-Rel does not)."""
+    tr = _trainer(tiny_clips, teacher_ckpt, tmp_path, relative_tracking=relative, relative_window_s=0.1,
+                  randomize=False)
+    sim = tr.task.sim
+    shift = np.array([0.3, -0.2, 0.0])
+    qpos, qvel = sim.qpos.copy(), sim.qvel.copy()
+    qpos[:, :3] += shift  # the robot has drifted away from its reference
+    sim.reset(np.arange(4), qpos=qpos, qvel=qvel)
+    for _ in range(8):
+        tr.collect_step(beta=1.0)
+    assert (tr.task.episode_steps == 8).all()  # no reset undid the drift
+    ref_root = tr.task.ref.frame(tr.task.clip, tr.task.time_s).root_pos_w + tr.task.ref_offset_w
+    gap_m = np.linalg.norm((sim.base_pos_w - ref_root)[:, :2], axis=1)
+    if relative:
+        assert gap_m.max() < 0.08 and np.allclose(tr.task.ref_offset_w[:, :2], shift[:2], atol=0.08)
+    else:
+        assert gap_m.min() > 0.3 and np.all(tr.task.ref_offset_w == 0.0)
+    tr.close()
+
+
+def test_captions_come_from_the_worlds_clip_and_are_redrawn_at_resets(captioned_clips, teacher_ckpt,
+                                                                     tmp_path) -> None:
+    """Each world is commanded with one of its own clip's captions, drawn again whenever it resets."""
+    tr = _trainer(captioned_clips, teacher_ckpt, tmp_path)
+    seen, resets = set(), 0
+    for _ in range(155):  # a 3 s clip runs out within 3 s of any start, so every world resets
+        tr.collect_step(beta=1.0)
+        resets += int((tr.task.episode_steps == 0).sum())
+        for clip, caption in zip(tr.task.clip, tr.world_caption):
+            assert tr.captions[caption] in captioned_clips[clip].captions
+            seen.add(tr.captions[caption])
+    assert resets >= 4 and seen == {t for c in captioned_clips for t in c.captions}
+    commanded = tr.world_caption.copy()
+    tr.collect_step(beta=1.0)
+    assert np.array_equal(tr.buffer.oldest_first()["caption"][-4:], commanded)  # stored with its pair
+    tr.close()
+
+
+def test_resume_continues_bit_for_bit(captioned_clips, teacher_ckpt, tmp_path) -> None:
+    """2 + 2 iterations from a training state give exactly the weights of 4 in one go."""
+    # 40 steps per iteration: worlds reset (new clips, captions, histories) before the state is saved
+    a = _trainer(captioned_clips, teacher_ckpt, tmp_path / "a", steps_per_iteration=40)
+    a.train(4, progress=False)
+    weights = {k: v.clone() for k, v in a.student.state_dict().items()}
+    a.close()
+    b = _trainer(captioned_clips, teacher_ckpt, tmp_path / "b", steps_per_iteration=40)
+    b.train(2, progress=False)
+    fresh_captions = b.world_caption.copy()
+    b.close()
+    c = _trainer(captioned_clips, teacher_ckpt, tmp_path / "b", steps_per_iteration=40)
+    assert not np.array_equal(c.world_caption, fresh_captions)  # the state really moved on since the start
+    c.load(c.latest_checkpoint())
+    assert c.iteration == 2
+    c.train(4, progress=False)
+    for key, value in c.student.state_dict().items():
+        assert torch.equal(value, weights[key]), key
+    assert len(c.log_history) == 4 and (tmp_path / "b" / "tb").is_dir()
+    c.close()
+
+
+def test_resume_refuses_another_text_encoder(tiny_clips, teacher_ckpt, tmp_path) -> None:
+    """A run trained with one encoder cannot silently continue with another."""
+    a = _trainer(tiny_clips, teacher_ckpt, tmp_path)
+    a.train(1, progress=False)
+    path = a.latest_checkpoint()
+    a.close()
+    b = _trainer(tiny_clips, teacher_ckpt, tmp_path, encoder=make_text_encoder("hashing", dim=32))
+    with pytest.raises(LwbcError, match="trained with text encoder 'hashing:64'.*--encoder hashing"):
+        b.load(path)
+    b.close()
+
+
+def test_exported_student_loads_and_acts(tiny_clips, teacher_ckpt, tmp_path) -> None:
+    """The final checkpoint is self-describing: load_policy rebuilds it and it outputs joint targets."""
+    from lwbc.policies.checkpoint import load_policy
+
+    tr = _trainer(tiny_clips, teacher_ckpt, tmp_path)
+    tr.train(1, progress=False)
+    path = tr.export_policy(tmp_path / "cvae.pt")
+    proprio = tr.task.sim.proprio_obs().astype(np.float32)
+    tr.close()
+    encoder = make_text_encoder("hashing")
+    policy = load_policy(path, encoder=encoder)
+    targets = policy.act({"proprio": proprio, "text": "stand wave"})
+    with torch.no_grad():
+        raw = policy.module(torch.from_numpy(np.repeat(proprio[:, None], 20, axis=1)),
+                            torch.from_numpy(np.repeat(encoder.encode(["stand wave"]), 4, axis=0)),
+                            torch.from_numpy(proprio)).numpy()
+    assert policy.kind == "cvae" and policy.meta["text_encoder"]["id"] == "hashing:64"
+    assert np.allclose(targets, policy.contract.to_targets(raw), atol=1e-5)
+    assert policy.meta["train_config"]["relative_tracking"] is True
+
+
+def test_a_student_checkpoint_is_refused_as_teacher(tiny_clips, teacher_ckpt, tmp_path) -> None:
+    """--teacher must point at a teacher: a student checkpoint gets a clear message."""
+    tr = _trainer(tiny_clips, teacher_ckpt, tmp_path / "run")
+    student_path = tr.export_policy(tmp_path / "mlp_or_cvae.pt")
+    tr.close()
+    with pytest.raises(LwbcError, match="is a cvae checkpoint; --teacher needs a teacher checkpoint"):
+        _trainer(tiny_clips, str(student_path), tmp_path / "other")
+
+
+def test_run_train_student_writes_a_student_and_resumes(tiny_clips, teacher_ckpt, tmp_path, monkeypatch,
+                                                        capsys) -> None:
+    """The CLI entry point trains, reports JSON, refuses to overwrite a run and resumes it."""
+    import lwbc.train.run as run_module
+    from lwbc.train.student_run import run_train_student
+
+    monkeypatch.setattr(run_module, "resolve_motions", lambda motions: (tiny_clips, "tiny"))
+    kw = dict(teacher=teacher_ckpt, arch="mlp", encoder="hashing", preset="compact", motions="tiny",
+              out=str(tmp_path / "run"), num_envs=4, save_interval=1, as_json=True, steps_per_iteration=4,
+              buffer_capacity=64, batch_size=32, torch_threads=1)
+    assert run_train_student(iterations=1, **kw) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["iterations"] == 1 and result["checkpoint"].endswith("mlp.pt")
+    with pytest.raises(LwbcError, match="already holds a run"):
+        run_train_student(iterations=2, **kw)
+    assert run_train_student(iterations=2, resume=True, **kw) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["iterations"] == 2
