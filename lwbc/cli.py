@@ -68,6 +68,20 @@ def _eval(args: argparse.Namespace) -> int:
                     motions=args.motions, resume=args.resume, as_json=args.json)
 
 
+def _run(args: argparse.Namespace) -> int:
+    from lwbc.analysis.cli import run_run
+
+    return run_run(policy=args.policy, plan=args.plan, out=args.out, seed=args.seed,
+                   no_randomization=args.no_randomization, text_rate_hz=args.text_rate, as_json=args.json)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from lwbc.analysis.cli import run_replay
+
+    return run_replay(path=args.path, out=args.out, summary=args.summary, width=args.width, height=args.height,
+                      fps=args.fps, max_frames=args.max_frames, as_json=args.json)
+
+
 def _train_student(args: argparse.Namespace) -> int:
     from lwbc.train.student_run import run_train_student
 
@@ -144,6 +158,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="keep the finished episodes in --out and run the rest")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_eval)
+
+    p = sub.add_parser("run", help="run a student through a timed command plan, recording an MCAP rollout")
+    p.add_argument("--policy", required=True, help="student checkpoint (.pt / .onnx), or a shipped name: cvae, mlp")
+    p.add_argument("plan", help="plan file of '<text command>: <seconds>' lines, or - for stdin")
+    p.add_argument("--out", default=None, help="output .mcap file (default: <plan name>.mcap here)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (randomisation, pushes)")
+    p.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
+    p.add_argument("--text-rate", type=float, default=10.0, help="text-embedding refresh rate in Hz (divides 50)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_run)
+
+    p = sub.add_parser("replay", help="re-render a recorded rollout offscreen (MP4 or PNG frames), or summarise it")
+    p.add_argument("path", help="rollout .mcap file (from lwbc run or lwbc eval)")
+    p.add_argument("--out", default=None, help="video file (.mp4) or a folder for PNG frames")
+    p.add_argument("--summary", action="store_true", help="print commands, duration, falls and metrics; no rendering")
+    p.add_argument("--width", type=int, default=640, help="frame width in pixels")
+    p.add_argument("--height", type=int, default=480, help="frame height in pixels")
+    p.add_argument("--fps", type=float, default=None, help="frames per second (default: the 50 Hz control rate)")
+    p.add_argument("--max-frames", type=int, default=None, help="render at most this many frames")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_replay)
 
     p = sub.add_parser("train", help="train policies")
     tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT")

@@ -53,6 +53,26 @@ def resolve_motions(motions: str) -> tuple[list, str]:
     return list(library.clips), str(path)
 
 
+def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: Path) -> tuple[list[dict], Path]:
+    """Shared driver of the train commands: refuse to overwrite a run, resume one on request,
+    train to ``iterations`` in total, export the inference checkpoint, release the simulator.
+
+    ``trainer`` is a teacher or student trainer (``latest_checkpoint``, ``load``, ``train``,
+    ``export_policy``, ``close``, ``iteration``, ``out_dir``)."""
+    try:
+        latest = trainer.latest_checkpoint()
+        if resume and latest is not None:
+            trainer.load(latest)
+            print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)
+        elif latest is not None and not resume:
+            raise LwbcError(f"{trainer.out_dir} already holds a run (latest {latest.name}); "
+                            "pass --resume or a new --out")
+        history = trainer.train(iterations)
+        return history, trainer.export_policy(checkpoint_path)
+    finally:
+        trainer.close()
+
+
 def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int, seed: int,
                       save_interval: int, no_randomization: bool = False, as_json: bool = False) -> int:
     """Train (or continue training) the PPO teacher; returns the process exit status."""
@@ -65,17 +85,7 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
                                  save_interval=save_interval, iterations=iterations)
     out_dir = Path(out)
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
-    try:
-        latest = trainer.latest_checkpoint()
-        if resume and latest is not None:
-            trainer.load(latest)
-            print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)
-        elif latest is not None and not resume:
-            raise LwbcError(f"{out_dir} already holds a run (latest {latest.name}); pass --resume or a new --out")
-        history = trainer.train(iterations)
-        ckpt = trainer.export_policy(out_dir / "teacher.pt")
-    finally:
-        trainer.close()
+    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt")
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
               "keypoint_tracking": last.get("Reward/keypoint_tracking"),

@@ -33,7 +33,7 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
     """
     from lwbc.text.encoders import make_text_encoder
-    from lwbc.train.run import resolve_motions
+    from lwbc.train.run import resolve_motions, train_with_resume
     from lwbc.train.student import StudentTrainer, make_student_train_cfg
 
     if arch not in STUDENT_ARCHS:
@@ -52,17 +52,7 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
                                  relative_tracking=relative_tracking, save_interval=save_interval, **overrides)
     out_dir = Path(out)
     trainer = StudentTrainer(cfg, clips, teacher, text_encoder, out_dir, motions_id)
-    try:
-        latest = trainer.latest_checkpoint()
-        if resume and latest is not None:
-            trainer.load(latest)
-            print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)
-        elif latest is not None and not resume:
-            raise LwbcError(f"{out_dir} already holds a run (latest {latest.name}); pass --resume or a new --out")
-        history = trainer.train(iterations)
-        ckpt = trainer.export_policy(out_dir / f"{arch}.pt")
-    finally:
-        trainer.close()
+    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / f"{arch}.pt")
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt), "arch": arch, "preset": preset,
               "text_encoder": text_encoder.id, "relative_tracking": relative_tracking,

@@ -1,0 +1,343 @@
+"""Rollout recording to MCAP: JSON messages with JSON schemas, Foxglove-compatible ``/tf``.
+
+One message per channel and control step, stamped with the *simulated* time (nanoseconds since
+the rollout began), so a file opens in Foxglove with the robot moving at its real pace:
+
+=======================  ======================  ==============================================
+topic                    schema                  content
+=======================  ======================  ==============================================
+``/joint_state``         ``lwbc.JointState``     joint names, angles (rad), velocities (rad/s)
+``/base_pose``           ``foxglove.PoseInFrame``  pelvis pose in ``world``
+``/action``              ``lwbc.Action``         absolute joint PD targets (rad)
+``/command``             ``lwbc.Command``        active text command, its index and time span
+``/latent``              ``lwbc.Latent``         CVAE latent (only when the policy has one)
+``/reference/keypoints``  ``lwbc.Keypoints``     reference keypoints, world frame (when tracked)
+``/status``              ``lwbc.Status``         fallen / simulator-failure flags, base height
+``/tf``                  ``foxglove.FrameTransforms``  every link's pose relative to its parent
+=======================  ======================  ==============================================
+
+Metadata records: ``lwbc`` (format version, suite, checkpoint path and sha256, seed, policy
+kind, text encoder, package versions), ``robot`` (DoF, joint / body / keypoint names, control
+step), any extra records the caller passes (a plan, a suite entry) and, when the rollout ends
+normally, ``summary``. The head records are written first so a file cut short still says
+what made it. Chunks are compressed (zstd, else lz4, else none) and flushed every
+``flush_every_s`` of simulated time, which bounds what a killed run loses.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import IO, Any
+
+import mujoco
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+import lwbc
+from lwbc.errors import LwbcError, choices_message
+from lwbc.robot.joints import KEYPOINT_NAMES
+
+ROLLOUT_FORMAT_VERSION = 1
+"""Version of the channel layout and metadata keys below; readers refuse other versions."""
+WORLD_FRAME = "world"
+COMPRESSIONS: tuple[str, ...] = ("zstd", "lz4", "none")
+
+_TIME = {"type": "object", "title": "time",
+         "properties": {"sec": {"type": "integer", "minimum": 0},
+                        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}}}
+_VEC3 = {"type": "object", "title": "foxglove.Vector3",
+         "properties": {k: {"type": "number"} for k in ("x", "y", "z")}}
+_QUAT = {"type": "object", "title": "foxglove.Quaternion",
+         "properties": {k: {"type": "number"} for k in ("x", "y", "z", "w")}}
+_NUMBERS = {"type": "array", "items": {"type": "number"}}
+_STRINGS = {"type": "array", "items": {"type": "string"}}
+
+
+def _schema(title: str, description: str, properties: Mapping[str, Any]) -> dict[str, Any]:
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
+            "description": description, "type": "object", "properties": dict(properties)}
+
+
+# Foxglove's FrameTransform(s) and PoseInFrame, as its message reference defines their fields.
+_FRAME_TRANSFORM = {"type": "object", "title": "foxglove.FrameTransform",
+                    "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
+                                   "child_frame_id": {"type": "string"}, "translation": _VEC3,
+                                   "rotation": _QUAT}}
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.FrameTransforms": _schema("foxglove.FrameTransforms", "An array of FrameTransform messages",
+                                        {"transforms": {"type": "array", "items": _FRAME_TRANSFORM}}),
+    "foxglove.PoseInFrame": _schema("foxglove.PoseInFrame", "A timestamped pose in a named frame",
+                                    {"timestamp": _TIME, "frame_id": {"type": "string"},
+                                     "pose": {"type": "object", "title": "foxglove.Pose",
+                                              "properties": {"position": _VEC3, "orientation": _QUAT}}}),
+    "lwbc.JointState": _schema("lwbc.JointState", "Actuated joint angles and velocities, action order",
+                               {"timestamp": _TIME, "name": _STRINGS, "position_rad": _NUMBERS,
+                                "velocity_rad_per_s": _NUMBERS}),
+    "lwbc.Action": _schema("lwbc.Action", "Absolute joint PD targets commanded at this step",
+                           {"timestamp": _TIME, "target_rad": _NUMBERS}),
+    "lwbc.Command": _schema("lwbc.Command", "The text command active at this step",
+                            {"timestamp": _TIME, "text": {"type": "string"}, "index": {"type": "integer"},
+                             "start_s": {"type": "number"}, "duration_s": {"type": "number"},
+                             "embedding_index": {"type": "integer"}}),
+    "lwbc.Latent": _schema("lwbc.Latent", "The policy's latent code at this step (CVAE: mu)",
+                           {"timestamp": _TIME, "values": _NUMBERS}),
+    "lwbc.Keypoints": _schema("lwbc.Keypoints", "Named 3-D points in a frame",
+                              {"timestamp": _TIME, "frame_id": {"type": "string"}, "name": _STRINGS,
+                               "positions": {"type": "array", "items": _VEC3}}),
+    "lwbc.Status": _schema("lwbc.Status", "Per-step rollout flags",
+                           {"timestamp": _TIME, "fallen": {"type": "boolean"},
+                            "sim_failed": {"type": "boolean"}, "base_height_m": {"type": "number"}}),
+}
+TOPICS: dict[str, str] = {
+    "/joint_state": "lwbc.JointState", "/base_pose": "foxglove.PoseInFrame", "/action": "lwbc.Action",
+    "/command": "lwbc.Command", "/latent": "lwbc.Latent", "/reference/keypoints": "lwbc.Keypoints",
+    "/status": "lwbc.Status", "/tf": "foxglove.FrameTransforms",
+}
+
+
+@dataclass(frozen=True)
+class McapLogCfg:
+    """How rollouts are written."""
+
+    compression: str = "zstd"
+    """Chunk compression: zstd, lz4 or none."""
+    chunk_size_bytes: int = 512 * 1024
+    """Uncompressed bytes collected before a chunk is compressed and written."""
+    flush_every_s: float = 1.0
+    """Simulated seconds between forced chunk flushes (bounds the loss when a run is killed); 0: never."""
+    log_tf: bool = True
+    """Write every link's pose on ``/tf`` (the bulk of the file; needed to view the robot in Foxglove)."""
+
+    def __post_init__(self) -> None:
+        if self.compression not in COMPRESSIONS:
+            raise LwbcError(choices_message("MCAP compression", self.compression, COMPRESSIONS))
+        if self.chunk_size_bytes < 1024:
+            raise LwbcError(f"chunk_size_bytes must be >= 1024, got {self.chunk_size_bytes}")
+        if not (self.flush_every_s >= 0 and np.isfinite(self.flush_every_s)):
+            raise LwbcError(f"flush_every_s must be >= 0 (0: never), got {self.flush_every_s}")
+
+
+def make_mcap_log_cfg(compression: str | None = None, **overrides: Any) -> McapLogCfg:
+    """Rollout-writer config; ``compression=None`` picks zstd, else lz4, else none (what is installed)."""
+    if compression is None:
+        compression = "none"
+        for name, module in (("zstd", "zstandard"), ("lz4", "lz4")):
+            try:
+                __import__(module)
+            except ImportError:
+                continue
+            compression = name
+            break
+    return McapLogCfg(compression=compression, **overrides)
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex sha256 of a file's bytes (identifies the exact checkpoint a rollout ran)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that determine a rollout."""
+    out = {"lwbc": lwbc.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
+    for name in ("torch", "mcap"):
+        try:
+            out[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def make_rollout_metadata(*, suite: str, seed: int, checkpoint: str | os.PathLike[str] | None = None,
+                          policy_kind: str = "", text_encoder: str = "", randomization: bool = False,
+                          **extra: Any) -> dict[str, str]:
+    """The ``lwbc`` metadata record: what produced the rollout (all values as strings, MCAP's type)."""
+    record = {
+        "format_version": str(ROLLOUT_FORMAT_VERSION), "artifact": "rollout", "suite": suite,
+        "seed": str(int(seed)), "policy_kind": policy_kind, "text_encoder": text_encoder,
+        "randomization": json.dumps(bool(randomization)),
+        "checkpoint": "" if checkpoint is None else str(checkpoint),
+        "checkpoint_sha256": "" if checkpoint is None else file_sha256(checkpoint),
+    }
+    record.update({f"{k}_version": v for k, v in package_versions().items()})
+    record.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in extra.items()})
+    return record
+
+
+def _stamp(time_s: float) -> dict[str, int]:
+    ns = int(round(time_s * 1e9))
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise Hamilton product of (K, 4) wxyz quaternions."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b.T
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=1)
+
+
+class LinkPoses:
+    """Every link's pose relative to its parent link, from a qpos (forward kinematics)."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.body_names = [model.body(i).name for i in range(model.nbody)]
+        self.child_ids = np.arange(1, model.nbody)
+        self.parent_ids = model.body_parentid[1:].copy()
+
+    def relative(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(translation (B, 3), rotation wxyz (B, 4)) of bodies 1.. in their parents' frames."""
+        self.data.qpos[:] = qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        pos, quat = self.data.xpos, self.data.xquat
+        p, c = self.parent_ids, self.child_ids
+        rot_p = self.data.xmat[p].reshape(-1, 3, 3)
+        trans = np.einsum("kji,kj->ki", rot_p, pos[c] - pos[p])
+        conj = quat[p] * np.array([1.0, -1.0, -1.0, -1.0])
+        return trans, _quat_mul(conj, quat[c])
+
+
+class RolloutWriter:
+    """Write one world's rollout to an MCAP file, one :meth:`log_step` per control step.
+
+    Use as a context manager, or call :meth:`close`; :meth:`close` with a summary adds the
+    ``summary`` metadata record and the MCAP summary section (index, statistics).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], model: mujoco.MjModel, metadata: Mapping[str, str],
+                 joint_names: Sequence[str], control_dt_s: float, cfg: McapLogCfg | None = None,
+                 extra_records: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+        self.cfg = cfg or make_mcap_log_cfg()
+        self.path = Path(path)
+        if len(joint_names) != model.nq - 7:
+            raise LwbcError(f"{len(joint_names)} joint names for a model with {model.nq - 7} joint coordinates")
+        if "format_version" not in metadata:
+            raise LwbcError("rollout metadata needs 'format_version' (build it with make_rollout_metadata)")
+        self.joint_names = list(joint_names)
+        self.links = LinkPoses(model)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._stream: IO[bytes] = open(self.path, "wb")
+        except OSError as err:
+            raise LwbcError(f"{self.path}: cannot write the rollout file ({err.strerror})") from err
+        compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                       "none": CompressionType.NONE}[self.cfg.compression]
+        self._writer = Writer(self._stream, chunk_size=self.cfg.chunk_size_bytes, compression=compression)
+        self._writer.start(profile="", library=f"lwbc {lwbc.__version__}")
+        self._schema_ids: dict[str, int] = {}
+        self._channel_ids: dict[str, int] = {}
+        self._sequence = 0
+        self._last_flush_s = 0.0
+        self._closed = False
+        self._writer.add_metadata("lwbc", {str(k): str(v) for k, v in metadata.items()})
+        body_names = self.links.body_names
+        robot = {"num_dof": str(len(self.joint_names)), "nq": str(model.nq), "control_dt_s": repr(float(control_dt_s)),
+                 "joint_names": json.dumps(self.joint_names), "body_names": json.dumps(body_names),
+                 "keypoint_names": json.dumps(list(KEYPOINT_NAMES)), "world_frame": WORLD_FRAME}
+        self._writer.add_metadata("robot", robot)
+        for name, record in (extra_records or {}).items():
+            self.add_record(name, record)
+        self._writer.flush()
+
+    def add_record(self, name: str, record: Mapping[str, Any]) -> None:
+        """Add a metadata record; non-string values are stored as JSON."""
+        self._writer.add_metadata(name, {str(k): v if isinstance(v, str) else json.dumps(v)
+                                         for k, v in record.items()})
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channel_ids:
+            schema_name = TOPICS[topic]
+            if schema_name not in self._schema_ids:
+                data = json.dumps(SCHEMAS[schema_name]).encode()
+                self._schema_ids[schema_name] = self._writer.register_schema(schema_name, "jsonschema", data)
+            self._channel_ids[topic] = self._writer.register_channel(topic, "json", self._schema_ids[schema_name])
+        return self._channel_ids[topic]
+
+    def _write(self, topic: str, time_ns: int, message: Mapping[str, Any]) -> None:
+        self._writer.add_message(self._channel(topic), log_time=time_ns, publish_time=time_ns,
+                                 data=json.dumps(message, separators=(",", ":")).encode(), sequence=self._sequence)
+
+    def log_step(self, time_s: float, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
+                 command: Mapping[str, Any], latent: np.ndarray | None = None,
+                 reference_keypoints_pos_w: np.ndarray | None = None, fallen: bool = False,
+                 sim_failed: bool = False) -> None:
+        """Record one control step: the state at ``time_s`` and what the policy did from it.
+
+        ``command`` holds ``text``, ``index``, ``start_s``, ``duration_s`` and optionally
+        ``embedding_index`` (the command whose embedding the policy saw, default ``index``).
+        """
+        if self._closed:
+            raise LwbcError(f"{self.path}: rollout writer already closed")
+        qpos = np.asarray(qpos, np.float64)
+        qvel = np.asarray(qvel, np.float64)
+        nj = len(self.joint_names)
+        if qpos.shape != (nj + 7,) or qvel.shape != (nj + 6,) or np.shape(targets_rad) != (nj,):
+            raise LwbcError(f"log_step: expected qpos ({nj + 7},), qvel ({nj + 6},), targets ({nj},); got "
+                            f"{qpos.shape}, {qvel.shape}, {np.shape(targets_rad)}")
+        ns = int(round(time_s * 1e9))
+        stamp = _stamp(time_s)
+        self._write("/joint_state", ns, {"timestamp": stamp, "name": self.joint_names,
+                                         "position_rad": qpos[7:].tolist(), "velocity_rad_per_s": qvel[6:].tolist()})
+        w, x, y, z = qpos[3:7].tolist()
+        self._write("/base_pose", ns, {"timestamp": stamp, "frame_id": WORLD_FRAME, "pose": {
+            "position": dict(zip("xyz", qpos[:3].tolist())), "orientation": {"x": x, "y": y, "z": z, "w": w}}})
+        self._write("/action", ns, {"timestamp": stamp, "target_rad": np.asarray(targets_rad, np.float64).tolist()})
+        cmd = {"timestamp": stamp, "text": str(command["text"]), "index": int(command["index"]),
+               "start_s": float(command["start_s"]), "duration_s": float(command["duration_s"]),
+               "embedding_index": int(command.get("embedding_index", command["index"]))}
+        self._write("/command", ns, cmd)
+        if latent is not None:
+            self._write("/latent", ns, {"timestamp": stamp, "values": np.asarray(latent, np.float64).ravel().tolist()})
+        if reference_keypoints_pos_w is not None:
+            ref = np.asarray(reference_keypoints_pos_w, np.float64).reshape(len(KEYPOINT_NAMES), 3)
+            self._write("/reference/keypoints", ns, {
+                "timestamp": stamp, "frame_id": WORLD_FRAME, "name": list(KEYPOINT_NAMES),
+                "positions": [dict(zip("xyz", p)) for p in ref.tolist()]})
+        self._write("/status", ns, {"timestamp": stamp, "fallen": bool(fallen), "sim_failed": bool(sim_failed),
+                                    "base_height_m": float(qpos[2])})
+        if self.cfg.log_tf:
+            self._write("/tf", ns, {"transforms": self._transforms(stamp, qpos)})
+        self._sequence += 1
+        if self.cfg.flush_every_s and time_s - self._last_flush_s >= self.cfg.flush_every_s:
+            self._writer.flush()
+            self._last_flush_s = time_s
+
+    def _transforms(self, stamp: dict[str, int], qpos: np.ndarray) -> list[dict[str, Any]]:
+        trans, rot = self.links.relative(qpos)
+        names = self.links.body_names
+        parents = [WORLD_FRAME if p == 0 else names[p] for p in self.links.parent_ids]
+        return [{"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": names[c],
+                 "translation": dict(zip("xyz", t)), "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]}}
+                for parent, c, t, q in zip(parents, self.links.child_ids, trans.tolist(), rot.tolist())]
+
+    def close(self, summary: Mapping[str, Any] | None = None) -> Path:
+        """Finish the file (with a ``summary`` metadata record when given); returns its path."""
+        if not self._closed:
+            self._closed = True
+            if summary is not None:
+                self.add_record("summary", summary)
+            self._writer.finish()
+            self._stream.close()
+        return self.path
+
+    def __enter__(self) -> RolloutWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = ["ROLLOUT_FORMAT_VERSION", "COMPRESSIONS", "SCHEMAS", "TOPICS", "WORLD_FRAME", "McapLogCfg",
+           "make_mcap_log_cfg", "file_sha256", "package_versions", "make_rollout_metadata", "LinkPoses",
+           "RolloutWriter"]
