@@ -66,9 +66,7 @@ def test_same_suite_same_seeds_identical_metrics(tmp_path, library_path, teacher
 
 def test_termination_ends_the_episode_without_reset(eval_clips) -> None:
     """A robot that cannot follow a walking clip is terminated early and scored as a failure."""
-    import sys
-    sys.path.insert(0, str(Path(__file__).parent))
-    from conftest import make_clip
+    from clipfactory import make_clip
 
     clips = [*eval_clips, make_clip("walk", "hard", 2.0, 0.0, 0.0, walk_m_per_s=1.0)]
     suite = parse_suite('format_version = 1\nname = "t"\n[episodes]\nclips = ["walk", "stand_wave"]\n'

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import json
 
 import numpy as np
@@ -30,10 +30,8 @@ def teacher_ckpt(tiny_clips, tmp_path_factory) -> str:
 def captioned_clips(tiny_clips) -> list:
     clips = []
     for clip, texts in zip(tiny_clips, [("a robot waves", "wave the left arm"), ("sway side to side", "rock gently")]):
-        clip = copy.copy(clip)
-        clip.captions = texts
-        clip.difficulty = "easy"  # the curriculum starts on easy clips only; both should be drawn
-        clips.append(clip)
+        # the curriculum starts on easy clips only; both should be drawn
+        clips.append(dataclasses.replace(clip, captions=texts, difficulty="easy"))
     return clips
 
 
