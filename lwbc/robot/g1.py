@@ -194,7 +194,7 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
                                    rgba=[0.1, 0.9, 0.1, 0.6])
 
     bodies[ROOT_BODY].add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-                                 pos=[0.0, -3.0, 0.3], xyaxes=[1, 0, 0, 0, 0.1, 1])
+                                 pos=[2.2, -2.2, 0.35], xyaxes=[0.707, 0.707, 0, -0.074, 0.074, 0.994])
 
     for name in cfg.actuated_joints:
         kp, kd = pd_gains(name, cfg)
