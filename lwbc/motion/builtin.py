@@ -16,11 +16,14 @@ from scipy.interpolate import PchipInterpolator
 from scipy.ndimage import gaussian_filter1d
 
 from lwbc.errors import LwbcError
+from lwbc.motion.gait import (
+    Foothold, GaitCfg, Path, contact_loads, flight_intervals, foot_tracks, make_gait_cfg, make_path,
+    make_run_gait_cfg, make_walk_gait_cfg, pelvis_height, plan_footholds, standing_footholds,
+    support_sway,
+)
 from lwbc.motion.procedural import (
-    GRAVITY_MPS2, SIDES, STAND_PELVIS_Z_M, BodyInputs, Foothold, GaitCfg, Path, assemble_joints, contact_loads,
-    flight_intervals, foot_tracks, heading_axes, hip_positions, make_gait_cfg, make_path,
-    make_run_gait_cfg, make_walk_gait_cfg, pelvis_height, pelvis_rotations, plan_footholds,
-    smootherstep, standing_footholds, support_sway, window,
+    GRAVITY_MPS2, SIDES, STAND_PELVIS_Z_M, BodyInputs, assemble_joints, heading_axes, hip_positions,
+    pelvis_rotations, smootherstep, window,
 )
 from lwbc.motion.skeleton import HumanMotion, mirror_human_joints
 

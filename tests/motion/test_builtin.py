@@ -11,8 +11,9 @@ from scipy.spatial import ConvexHull, QhullError
 
 from lwbc.errors import LwbcError
 from lwbc.motion.builtin import builtin_mirror_pairs, builtin_motion_names, builtin_motions
+from lwbc.motion.gait import make_gait_cfg
 from lwbc.motion.procedural import (
-    ANKLE_HEIGHT_M, FOREARM_M, SHIN_M, THIGH_M, UPPER_ARM_M, make_gait_cfg, sole_points_w,
+    ANKLE_HEIGHT_M, FOREARM_M, SHIN_M, THIGH_M, UPPER_ARM_M, sole_points_w,
 )
 from lwbc.motion.skeleton import JOINT_INDEX as J
 from lwbc.motion.skeleton import SMPL_PARENTS, HumanMotion, mirror_human_joints

@@ -12,8 +12,9 @@ import pytest
 
 from lwbc.errors import LwbcError
 from lwbc.motion.bvh import (
-    CMU_SCALE_M, SPINE_FRACTIONS, BvhSkeleton, forward_kinematics, load_bvh, load_bvh_folder, parse_bvh,
+    SPINE_FRACTIONS, BvhSkeleton, forward_kinematics, load_bvh, load_bvh_folder, parse_bvh,
 )
+from lwbc.motion.bvh_names import CMU_SCALE_M
 from lwbc.motion.skeleton import JOINT_INDEX as J
 from lwbc.motion.sources import read_manifest
 

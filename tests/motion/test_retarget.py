@@ -11,10 +11,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from lwbc.errors import LwbcError
-from lwbc.motion.retarget import (
-    G1Retargeter, SmoothedNormalSolver, difference_qpos, integrate_qpos, make_retarget_cfg,
-    smoothed_normal_matrix_dense, so3_left_jacobian_inv, so3_log, solve_smoothed_normal_equations,
+from lwbc.motion.lm import (
+    SmoothedNormalSolver, difference_qpos, integrate_qpos, smoothed_normal_matrix_dense,
+    so3_left_jacobian_inv, so3_log, solve_smoothed_normal_equations,
 )
+from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
 from lwbc.motion.scaling import (
     ORI_TARGETS, POS_TARGETS, RetargetTargets, ScaleFactors, ground_offsets, make_targets, resample,
 )
