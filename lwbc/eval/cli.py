@@ -8,7 +8,9 @@ Result folder (``--out``, default ``eval/<suite name>``):
   refuses a folder made by a different run;
 - ``summary.json``: format version, suite, policies with their checkpoint SHA-256, seeds, package
   versions, and per policy the aggregates with bootstrap 95 % CIs (overall, easy / hard, per
-  clip or command), plus paired differences of every further policy against the first.
+  clip or command), plus paired differences of every further policy against the first;
+- ``mcap/<policy>/<clip>_seed<k>.mcap`` when the suite sets ``[recording] mcap = true``: one
+  rollout per episode, for ``lwbc replay``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ import hashlib
 import json
 import sys
 from dataclasses import asdict
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -25,11 +26,11 @@ import pandas as pd
 
 from lwbc.errors import LwbcError
 from lwbc.eval.policies import EvalPolicy, load_eval_policy
+from lwbc.eval.provenance import package_versions
 from lwbc.eval.stats import BOOTSTRAP_SEED, CONFIDENCE, NUM_RESAMPLES, bootstrap_mean_ci, paired_difference
 from lwbc.eval.suite import SuiteCfg, load_suite
 
 SUMMARY_FORMAT_VERSION = 1
-VERSIONED_PACKAGES: tuple[str, ...] = ("lwbc", "numpy", "scipy", "mujoco", "torch", "pandas", "onnxruntime")
 
 
 def read_commands_file(path: str) -> list[str]:
@@ -43,17 +44,6 @@ def read_commands_file(path: str) -> list[str]:
     if not commands:
         raise LwbcError(f"{path}: the commands file holds no command (one per line)")
     return commands
-
-
-def package_versions() -> dict[str, str | None]:
-    """Installed versions of the packages that decide the numbers."""
-    out: dict[str, str | None] = {}
-    for name in VERSIONED_PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
 
 
 def _aggregates(rows: pd.DataFrame) -> dict[str, dict[str, Any]]:
@@ -170,4 +160,4 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     return 0
 
 
-__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "package_versions", "summarise", "run_eval"]
+__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "summarise", "run_eval"]

@@ -26,12 +26,10 @@ what made it. Chunks are compressed (zstd, else lz4, else none) and flushed ever
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import IO, Any
 
@@ -41,6 +39,7 @@ from mcap.writer import CompressionType, Writer
 
 import lwbc
 from lwbc.errors import LwbcError, choices_message
+from lwbc.eval.provenance import file_sha256, package_versions
 from lwbc.robot.joints import KEYPOINT_NAMES
 
 ROLLOUT_FORMAT_VERSION = 1
@@ -137,26 +136,6 @@ def make_mcap_log_cfg(compression: str | None = None, **overrides: Any) -> McapL
     return McapLogCfg(compression=compression, **overrides)
 
 
-def file_sha256(path: str | os.PathLike[str]) -> str:
-    """Hex sha256 of a file's bytes (identifies the exact checkpoint a rollout ran)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def package_versions() -> dict[str, str]:
-    """Versions of the packages that determine a rollout."""
-    out = {"lwbc": lwbc.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
-    for name in ("torch", "mcap"):
-        try:
-            out[name] = importlib_metadata.version(name)
-        except importlib_metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
-
-
 def make_rollout_metadata(*, suite: str, seed: int, checkpoint: str | os.PathLike[str] | None = None,
                           policy_kind: str = "", text_encoder: str = "", randomization: bool = False,
                           **extra: Any) -> dict[str, str]:
@@ -168,7 +147,7 @@ def make_rollout_metadata(*, suite: str, seed: int, checkpoint: str | os.PathLik
         "checkpoint": "" if checkpoint is None else str(checkpoint),
         "checkpoint_sha256": "" if checkpoint is None else file_sha256(checkpoint),
     }
-    record.update({f"{k}_version": v for k, v in package_versions().items()})
+    record.update({f"{k}_version": v or "not installed" for k, v in package_versions().items()})
     record.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in extra.items()})
     return record
 
@@ -339,5 +318,5 @@ class RolloutWriter:
 
 
 __all__ = ["ROLLOUT_FORMAT_VERSION", "COMPRESSIONS", "SCHEMAS", "TOPICS", "WORLD_FRAME", "McapLogCfg",
-           "make_mcap_log_cfg", "file_sha256", "package_versions", "make_rollout_metadata", "LinkPoses",
+           "make_mcap_log_cfg", "make_rollout_metadata", "LinkPoses",
            "RolloutWriter"]

@@ -19,13 +19,13 @@ trained for other layouts fails with one message instead of silently producing n
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
+from lwbc.eval.provenance import encoder_for, file_sha256
 
 if TYPE_CHECKING:
     from lwbc.policies.checkpoint import Policy
@@ -58,6 +58,10 @@ class EvalPolicy:
     def targets(self, task: TrackingTask) -> np.ndarray:
         """Absolute joint PD targets (N, 27) for the task's current state."""
         raise NotImplementedError
+
+    def latent(self) -> np.ndarray | None:
+        """The latent code (N, L) behind the last targets, for policies that have one (CVAE); else None."""
+        return None
 
 
 class ReferencePolicy(EvalPolicy):
@@ -133,14 +137,9 @@ class StudentEval(EvalPolicy):
         return np.asarray(self.policy.act({"proprio": task.sim.proprio_obs(), "text_emb": self._text_emb}),
                           np.float64)
 
-
-def file_sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+    def latent(self) -> np.ndarray | None:
+        """CVAE: the latent mean used for the last targets; MLP: None."""
+        return self.policy.latent()
 
 
 def _as_tuples(value: object) -> object:
@@ -164,20 +163,6 @@ def check_contract(meta: dict[str, Any]) -> None:
         if _as_tuples(have) != _as_tuples(expected):
             raise LwbcError(f"{source}: observation contract does not match this lwbc: {what} is {have}, "
                             f"expected {expected} (the policy was trained for another observation layout)")
-
-
-def encoder_for(meta: dict[str, Any]) -> TextEncoder:
-    """Build the text encoder a student checkpoint names (``minilm``, ``clip`` or ``hashing:<dim>``)."""
-    from lwbc.text.encoders import TEXT_ENCODER_NAMES, check_encoder_matches, make_text_encoder
-
-    want = meta.get("text_encoder") or {}
-    family, _, detail = str(want.get("id", "")).partition(":")
-    if family not in TEXT_ENCODER_NAMES:
-        raise LwbcError(f"{meta.get('source', 'checkpoint')}: " + choices_message("text encoder", want.get("id"),
-                                                                               TEXT_ENCODER_NAMES))
-    encoder = make_text_encoder(family, dim=int(want["dim"])) if family == "hashing" else make_text_encoder(family)
-    check_encoder_matches(meta, encoder)
-    return encoder
 
 
 def load_eval_policy(spec: str) -> EvalPolicy:
@@ -208,4 +193,4 @@ def load_eval_policy(spec: str) -> EvalPolicy:
 
 
 __all__ = ["TEST_POLICIES", "EvalPolicy", "ReferencePolicy", "HomePolicy", "TeacherEval", "StudentEval",
-           "file_sha256", "check_contract", "encoder_for", "load_eval_policy"]
+           "check_contract", "load_eval_policy"]

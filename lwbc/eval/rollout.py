@@ -25,10 +25,11 @@ import numpy as np
 from lwbc.errors import LwbcError
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.plan import Plan
+from lwbc.eval.provenance import encoder_for
 from lwbc.policies.checkpoint import Policy
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.randomization import make_randomization_cfg
-from lwbc.text.encoders import TextEncoder, check_encoder_matches, make_text_encoder
+from lwbc.text.encoders import TextEncoder, check_encoder_matches
 from lwbc.train.rewards import compute_keypoint_tracking
 from lwbc.train.task import TaskCfg
 
@@ -106,18 +107,6 @@ def summarize_steps(time_s: np.ndarray, qpos: np.ndarray, targets_rad: np.ndarra
         per_command.append(entry)
     out["commands"] = per_command
     return out
-
-
-def encoder_for(meta: Mapping[str, Any]) -> TextEncoder:
-    """The text encoder a student checkpoint was trained with, rebuilt from its stored id."""
-    want = meta.get("text_encoder")
-    if not want:
-        raise LwbcError(f"{meta.get('source', 'the checkpoint')} ({meta.get('kind')}) takes no text command; "
-                        "lwbc run needs a student checkpoint (cvae or mlp)")
-    family = str(want["id"]).split(":")[0]
-    encoder = make_text_encoder(family, dim=int(want["dim"])) if family == "hashing" else make_text_encoder(family)
-    check_encoder_matches(meta, encoder)
-    return encoder
 
 
 @dataclass(frozen=True)
@@ -220,4 +209,4 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
 
 
 __all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "DEFAULT_TEXT_RATE_HZ", "is_fallen", "fall_onsets", "count_falls",
-           "summarize_steps", "encoder_for", "RolloutResult", "run_plan"]
+           "summarize_steps", "RolloutResult", "run_plan"]

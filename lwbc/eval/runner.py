@@ -9,16 +9,25 @@ initialisation at t = 0) and is never reset automatically: an episode ends at it
 length or at the task's first termination (fall, tilt, lost tracking, simulator failure).
 Finished worlds keep stepping with the batch but are no longer recorded.
 
-Root-relative keypoint errors use the pelvis position after the step, while the keypoint sensors
-describe the state one physics step (5 ms) earlier; at walking speed that offsets the root by a
-few millimetres.
+Root-relative keypoint errors use the pelvis of the keypoint sensors' instant (one physics step
+before the returned state, ``BatchedSim.sensor_base_pos_w``), so root and keypoints are one pose.
+
+With ``[recording] mcap = true`` every episode is also written to
+``<out>/mcap/<policy>/<clip>_seed<k>.mcap`` (:class:`~lwbc.eval.mcap_log.RolloutWriter`; a
+``commands`` suite's files also name the command): each step logs the state the policy acted
+from, the PD targets it applied, the command text (students), the latent (CVAE) and, for clip
+episodes, the reference keypoints of that instant. A file is closed with its metrics when the
+episode ends, and every open file is closed (still a valid MCAP file) when the run stops early.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import re
 import sys
 from collections.abc import Callable, Iterator
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +36,9 @@ import pandas as pd
 
 from lwbc.errors import LwbcError
 from lwbc.eval import metrics as M
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy
+from lwbc.eval.rollout import is_fallen
 from lwbc.eval.suite import SuiteCfg
 from lwbc.robot.g1 import make_g1_cfg
 from lwbc.sim.randomization import TERMS, RandomizationCfg, make_randomization_cfg
@@ -147,9 +158,84 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], terminat
     return {name: funcs[name]() for name in names}
 
 
+def file_stem(text: str) -> str:
+    """``text`` as a portable file name part (clip, command or policy names may hold any character)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "unnamed"
+
+
+def episode_mcap_path(mcap_dir: Path, episode: Episode, source: str) -> Path:
+    """``<clip>_seed<k>.mcap``; a commands suite's episodes share a start clip, so the command is added."""
+    stem = file_stem(episode.clip)
+    if source == "commands":
+        digest = hashlib.sha256(episode.command.encode()).hexdigest()[:8]  # commands differing in punctuation
+        stem = f"{stem}_{file_stem(episode.command)[:48]}-{digest}"
+    return mcap_dir / f"{stem}_seed{episode.seed}.mcap"
+
+
+class EpisodeRecorder:
+    """One open :class:`RolloutWriter` per world of a batch until its episode ends."""
+
+    def __init__(self, mcap_dir: Path, suite: SuiteCfg, policy: EvalPolicy, batch: list[Episode], sim_seed: int,
+                 task: TrackingTask) -> None:
+        model = task.sim.base_model
+        joint_names = [model.joint(j).name for j in range(1, model.njnt)]  # qpos[7:] order
+        head = make_rollout_metadata(suite=suite.name, seed=0, policy_kind=policy.kind,
+                                     text_encoder=policy.text_encoder or "",
+                                     randomization=suite.perturbations.randomization,
+                                     pushes=suite.perturbations.pushes, suite_path=suite.source_path,
+                                     policy=policy.name, sim_seed=sim_seed)
+        # the policy's hash was taken once at load time; rehashing per episode would reread the file
+        head.update(checkpoint="" if policy.sha256 is None else policy.source, checkpoint_sha256=policy.sha256 or "")
+        self.dt_s = task.dt_s
+        self.with_reference = suite.episodes.source == "clips"  # a command episode's clip is only its start pose
+        self.commands = [{"text": e.command if policy.needs_text else "", "index": 0, "start_s": 0.0,
+                          "duration_s": e.steps * task.dt_s} for e in batch]
+        self.writers: list[RolloutWriter | None] = []
+        cfg = make_mcap_log_cfg()
+        try:
+            for w, e in enumerate(batch):
+                record = dict(head, seed=str(e.seed), episode=e.episode_id, clip=e.clip, difficulty=e.difficulty,
+                              command=e.command, world=str(w), planned_steps=str(e.steps))
+                self.writers.append(RolloutWriter(episode_mcap_path(mcap_dir, e, suite.episodes.source), model,
+                                                  record, joint_names, task.dt_s, cfg=cfg))
+        except BaseException:
+            self.close()
+            raise
+
+    def log(self, step: int, active: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
+            latent: np.ndarray | None, reference_keypoints_pos_w: np.ndarray, sim_failed: np.ndarray) -> None:
+        """Record control step ``step`` of the active worlds: the state before it and what was applied."""
+        fallen = is_fallen(qpos[:, :3], qpos[:, 3:7])
+        for w in np.flatnonzero(active):
+            writer = self.writers[w]
+            if writer is not None:
+                writer.log_step(step * self.dt_s, qpos[w], qvel[w], targets_rad[w], self.commands[w],
+                                latent=None if latent is None else latent[w],
+                                reference_keypoints_pos_w=reference_keypoints_pos_w[w] if self.with_reference else None,
+                                fallen=bool(fallen[w]),
+                                sim_failed=bool(sim_failed[w]))
+
+    def finish(self, world: int, summary: dict[str, object]) -> None:
+        """Close a finished episode's file with its summary record."""
+        writer = self.writers[world]
+        if writer is not None:
+            writer.close(summary=summary)
+            self.writers[world] = None
+
+    def close(self) -> None:
+        """Close every file still open (a valid MCAP file without a summary record)."""
+        for writer in self.writers:
+            if writer is not None:
+                writer.close()
+        self.writers = [None] * len(self.writers)
+
+
 def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Episode], seed: int,
-              threads: int = 0) -> Iterator[tuple[Episode, int, bool, dict[str, float]]]:
-    """Run one batch; yield ``(episode, steps, terminated, metrics)`` as each episode ends."""
+              threads: int = 0, mcap_dir: Path | None = None) -> Iterator[tuple[Episode, int, bool, dict[str, float]]]:
+    """Run one batch; yield ``(episode, steps, terminated, metrics)`` as each episode ends.
+
+    With ``mcap_dir`` every episode is also recorded there (see the module docstring).
+    """
     n = len(batch)
     reference_free = suite.episodes.source == "commands"
     if policy.needs_reference and reference_free:
@@ -162,9 +248,12 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
                   episode_length_s=1e9, curriculum=False,
                   max_keypoint_err_m=math.inf if reference_free else TaskCfg.max_keypoint_err_m)
     task = _EpisodeTask(cfg, clips)
+    recorder: EpisodeRecorder | None = None
     try:
         task.reset(np.arange(n), clip=np.array([e.clip_index for e in batch]), time_s=np.zeros(n))
         policy.start(task, [e.command for e in batch])
+        if mcap_dir is not None:
+            recorder = EpisodeRecorder(mcap_dir, suite, policy, batch, seed, task)
         planned = np.array([e.steps for e in batch])
         horizon = int(planned.max())
         k, f = task.sim.keypoint_pos_w.shape[1], task.sim.foot_contact_force.shape[1]
@@ -175,12 +264,18 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
         active = np.ones(n, dtype=bool)
         steps = np.zeros(n, dtype=np.int64)
         for t in range(horizon):
-            result = task.step_targets(policy.targets(task))
             sim = task.sim
+            if recorder is not None:
+                qpos, qvel, failures = sim.qpos.copy(), sim.qvel.copy(), sim.failures.copy()
+                ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
+            result = task.step_targets(policy.targets(task))
+            if recorder is not None:
+                recorder.log(t, active, qpos, qvel, sim.last_targets, policy.latent(), ref_kp_w,
+                             sim.failures != failures)
             ref = task.ref.frame(task.clip, task.time_s)
             offset = task.ref_offset_w
             for key, value in (("kp", sim.keypoint_pos_w), ("kp_ref", ref.keypoint_pos_w + offset[:, None, :]),
-                               ("q", sim.joint_pos), ("q_ref", ref.joint_pos), ("root", sim.base_pos_w),
+                               ("q", sim.joint_pos), ("q_ref", ref.joint_pos), ("root", sim.sensor_base_pos_w),
                                ("root_ref", ref.root_pos_w + offset), ("foot_vel", sim.foot_lin_vel_w),
                                ("foot_force", sim.foot_contact_force)):
                 rec[key][:, t] = value
@@ -190,11 +285,16 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
                 s = int(steps[w])
                 one = {key: value[w, :s] for key, value in rec.items()}
                 term = bool(result.terminated[w])
-                yield batch[w], s, term, episode_metrics(suite.metrics.names, one, term, s, task.dt_s)
+                values = episode_metrics(suite.metrics.names, one, term, s, task.dt_s)
+                if recorder is not None:
+                    recorder.finish(w, {"steps": s, "terminated": term, "metrics": values})
+                yield batch[w], s, term, values
             active &= ~ended
             if not active.any():
                 break
     finally:
+        if recorder is not None:
+            recorder.close()
         task.close()
 
 
@@ -229,14 +329,11 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
     """Run every episode for every policy; append rows to ``out_dir/metrics.csv`` as episodes end.
 
     With ``resume`` the episodes already in ``metrics.csv`` are kept and only the rest run (a
-    partly finished batch is rerun whole, deterministically, and only its missing rows written).
-    Returns all rows.
+    partly finished batch is rerun whole, deterministically, and only its missing rows written;
+    its MCAP files, when recorded, are rewritten with the same content). Returns all rows.
     """
     from tqdm import tqdm
 
-    if suite.recording.mcap:
-        raise LwbcError(f"{suite.source_path or suite.name}: [recording] mcap = true, but MCAP recording of "
-                        "suite episodes is not available in this lwbc yet; set mcap = false")
     csv_path = out_dir / "metrics.csv"
     out_dir.mkdir(parents=True, exist_ok=True)
     done = _read_done(csv_path, suite.metrics.names) if resume else pd.DataFrame(columns=list(CSV_COLUMNS))
@@ -253,15 +350,19 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
                 if all((policy.name, e.episode_id) in finished for e in batch):
                     continue
                 seed = suite.episodes.base_seed + index
-                for episode, steps, term, values in run_batch(suite, clips, policy, batch, seed, threads):
-                    if (policy.name, episode.episode_id) in finished:
-                        continue
-                    rows = pd.DataFrame(episode_rows(policy.name, episode, steps, term, values), columns=list(CSV_COLUMNS))
-                    rows.to_csv(csv_path, mode="a", header=False, index=False)
-                    finished.add((policy.name, episode.episode_id))
-                    bar.update(1)
+                mcap_dir = out_dir / "mcap" / file_stem(policy.name) if suite.recording.mcap else None
+                # closing(): a Ctrl-C while a row is written still closes the batch's MCAP files at once
+                with closing(run_batch(suite, clips, policy, batch, seed, threads, mcap_dir)) as ended:
+                    for episode, steps, term, values in ended:
+                        if (policy.name, episode.episode_id) in finished:
+                            continue
+                        rows = pd.DataFrame(episode_rows(policy.name, episode, steps, term, values),
+                                            columns=list(CSV_COLUMNS))
+                        rows.to_csv(csv_path, mode="a", header=False, index=False)
+                        finished.add((policy.name, episode.episode_id))
+                        bar.update(1)
     return _read_done(csv_path, suite.metrics.names)
 
 
 __all__ = ["CSV_COLUMNS", "Episode", "make_suite_randomization", "plan_episodes", "batches", "episode_metrics",
-           "run_batch", "episode_rows", "run_suite"]
+           "file_stem", "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "run_suite"]

@@ -111,7 +111,8 @@ class RecordingCfg:
     """What to record besides the metrics."""
 
     mcap: bool = False
-    """Write one MCAP file per episode (joint state, base pose, targets, reference)."""
+    """Write one MCAP file per episode, ``<out>/mcap/<policy>/<clip>_seed<k>.mcap`` (joint state, base
+    pose, targets, command, latent, reference keypoints)."""
 
 
 @dataclass(frozen=True)

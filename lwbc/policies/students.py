@@ -271,6 +271,22 @@ class HistoryBuffer:
         self._count += 1
         return fresh | due
 
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of everything :meth:`push` evolves: ``array`` (N, steps, obs_dim), ``count`` and ``fresh`` (N,)."""
+        return {"array": self.array.copy(), "count": self._count.copy(), "fresh": self._fresh.copy()}
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Restore what :meth:`get_state` returned (a buffer of the same ``steps`` and ``obs_dim``)."""
+        try:
+            array, count, fresh = (np.asarray(state[k]) for k in ("array", "count", "fresh"))
+        except KeyError as err:
+            raise LwbcError(f"history state lacks {err}; expected keys: array, count, fresh") from None
+        n = len(array) if array.ndim == 3 else -1
+        if array.shape[1:] != (self.steps, self.obs_dim) or count.shape != (n,) or fresh.shape != (n,):
+            raise LwbcError(f"history state shapes {array.shape}, {count.shape}, {fresh.shape}; expected "
+                            f"(N, {self.steps}, {self.obs_dim}), (N,), (N,)")
+        self.array, self._count, self._fresh = array.astype(np.float32), count.astype(np.int64), fresh.astype(bool)
+
 
 class StudentPolicyBase:
     """Policy plumbing shared by the torch and ONNX students: inputs, text, history, targets.

@@ -1,22 +1,19 @@
 """N independent G1 worlds stepped together with ``mujoco.rollout``.
 
 One control step holds the PD targets for ``substeps`` physics steps. The stepping machinery
-is MuJoCo's own thread pool (``mujoco.rollout.Rollout``): it takes one ``MjModel`` per world
-(so each world carries its own randomised parameters) and one ``MjData`` per thread, releases
-the GIL, and returns every world's state and sensor values as arrays with a leading world
-axis, so nothing in a control step loops over worlds in Python. ``lwbc bench env`` measures it
-against a ``concurrent.futures`` pool calling ``mj_step(m, d, nstep=4)`` per world and against
+is MuJoCo's own thread pool (:class:`~lwbc.sim.stepper.RolloutStepper`), so nothing in a
+control step loops over worlds in Python. ``lwbc bench env`` measures it against a
+``concurrent.futures`` pool calling ``mj_step(m, d, nstep=4)`` per world and against
 ``mujoco.batch.Batch``; on the development machine the rollout pool was the fastest or tied,
 and it needs no per-world Python calls to gather the state.
 
 The state arrays describe the state *after* the step. Sensor quantities (keypoints, foot
 velocities, contact forces) and the actuator torques are the ones MuJoCo computed in the last
-substep, i.e. at the state one physics step (5 ms) earlier; body-frame keypoints use the base
-pose of that same instant, so they are a consistent rigid-body quantity.
+substep, i.e. at the state one physics step (5 ms) earlier; ``sensor_base_pos_w`` is the pelvis
+at that instant, and body-frame keypoints use the base pose of that same instant, so they are a
+consistent rigid-body quantity.
 
-Each rollout starts from a fully specified state with a zero solver warm start, so a world's
-trajectory does not depend on which thread ran it: same seed, same trajectories, for any
-thread count.
+Same seed, same trajectories, for any thread count (see :mod:`lwbc.sim.stepper`).
 
 Failures (a NaN/Inf state, or a MuJoCo warning, which makes the rollout stop early or reset
 the world itself) are detected per world; the world is reset to home, counted, and reported
@@ -27,115 +24,22 @@ is reset before stepping.
 from __future__ import annotations
 
 import copy
-import json
-import os
-from dataclasses import dataclass, field
 
 import mujoco
-import mujoco.rollout
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.robot.g1 import G1Cfg, ROOT_BODY, build_g1_model, make_g1_cfg
+from lwbc.robot.g1 import ROOT_BODY, build_g1_model
 from lwbc.robot.sensors import sensor_index
 from lwbc.sim.observations import (
     build_privileged_obs, build_proprio_obs, build_teacher_state, projected_gravity,
     quat_to_rotmat, to_base_frame, to_world_frame,
 )
-from lwbc.sim.randomization import (
-    PushScheduler, RandomizationCfg, apply_world_params, make_randomization_cfg, sample_reset,
-    sample_world_params, term_rngs,
+from lwbc.sim.randomization import PushScheduler, apply_world_params, sample_reset, sample_world_params, term_rngs
+from lwbc.sim.stepper import (  # SimCfg, StepInfo, make_sim_cfg, available_cores: re-exported for callers
+    CONTROL_SPEC, FULL_STATE, RolloutStepper, SimCfg, StepInfo, available_cores, forward_world, make_sim_cfg,
+    pack_snapshot, unpack_snapshot,
 )
-
-FULL_STATE = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
-
-
-def available_cores() -> int:
-    """CPU cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
-@dataclass(frozen=True)
-class SimCfg:
-    """How to build and step the batched simulator."""
-
-    num_envs: int
-    """Number of independent worlds."""
-    seed: int = 0
-    """Seed of every random draw (startup, reset and push terms each get their own stream)."""
-    threads: int = 0
-    """Worker threads; 0 uses every core available to the process."""
-    randomization: RandomizationCfg = field(default_factory=lambda: make_randomization_cfg(enabled=False))
-    """Domain randomisation (all terms off by default)."""
-    g1: G1Cfg = field(default_factory=make_g1_cfg)
-    """Robot model; its physics and control rates set the substeps."""
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.num_envs, (int, np.integer)) or self.num_envs < 1:
-            raise LwbcError(f"num_envs must be a positive integer, got {self.num_envs!r}")
-        if not isinstance(self.threads, (int, np.integer)) or self.threads < 0:
-            raise LwbcError(f"threads must be >= 0 (0: all cores), got {self.threads!r}")
-        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise LwbcError(f"seed must be a non-negative integer, got {self.seed!r}")
-
-    @property
-    def num_threads(self) -> int:
-        """Threads actually used: ``threads`` (or all cores), at most one per world."""
-        return max(1, min(self.threads or available_cores(), self.num_envs))
-
-
-def make_sim_cfg(num_envs: int, seed: int = 0, threads: int = 0,
-                 randomization: RandomizationCfg | None = None, num_dof: int = 27,
-                 **g1_overrides: object) -> SimCfg:
-    """Simulator configuration; ``randomization=None`` switches every randomisation term off."""
-    g1 = make_g1_cfg(num_dof, **g1_overrides)
-    return SimCfg(num_envs=num_envs, seed=seed, threads=threads, g1=g1,
-                  randomization=randomization or make_randomization_cfg(enabled=False))
-
-
-class RolloutStepper:
-    """Advance N worlds by ``substeps`` physics steps with controls held, on MuJoCo's thread pool."""
-
-    def __init__(self, models: list[mujoco.MjModel], threads: int, substeps: int) -> None:
-        self.models = models
-        self.threads = threads
-        self.substeps = substeps
-        # nthread=0 runs on the calling thread (GIL released): no pool thread for 1 worker
-        self._pool = mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0)
-        self._datas = [mujoco.MjData(models[0]) for _ in range(threads)]
-        n = len(models)
-        self.state_out = np.zeros((n, substeps, mujoco.mj_stateSize(models[0], FULL_STATE)))
-        self.sensor_out = np.zeros((n, substeps, models[0].nsensordata))
-
-    def advance(self, state: np.ndarray, control: np.ndarray) -> None:
-        """Step from (N, nstate) ``state`` with (N, substeps, ncontrol) ``control`` into the outputs."""
-        self._pool.rollout(self.models, self._datas, state, control, control_spec=CONTROL_SPEC,
-                           nstep=self.substeps, state=self.state_out, sensordata=self.sensor_out,
-                           skip_checks=True)
-
-    def close(self) -> None:
-        """Stop the thread pool."""
-        if self._pool is not None:
-            self._pool.close()
-            self._pool = None
-
-
-@dataclass(frozen=True)
-class StepInfo:
-    """What happened in one control step (arrays have a leading world axis)."""
-
-    failed: np.ndarray
-    """(N,) bool: the world failed (non-finite state or MuJoCo warning) and was reset to home."""
-    failures_total: int
-    """Failures since construction, all worlds."""
-    pushed: np.ndarray
-    """(N,) bool: the world was pushed at the end of this step."""
-    push_delta_vel_w: np.ndarray
-    """(N, 3) base velocity change of this step's push (zero where none), world frame."""
 
 
 class BatchedSim:
@@ -276,23 +180,11 @@ class BatchedSim:
 
     def _forward(self, ids: np.ndarray, place_on_ground: bool) -> None:
         """Sensors (and optionally ground placement) for freshly reset worlds, one world at a time."""
-        d = self._scratch
         ctrl = self.last_targets + self.params.joint_offset_rad
+        feet = self._feet if place_on_ground else None
         for w in ids:
-            m = self.models[w]
-            mujoco.mj_setState(m, d, self.state[w], FULL_STATE)
-            if place_on_ground:
-                mujoco.mj_kinematics(m, d)
-                axis_z = np.abs(d.geom_xmat[self._feet, 8])  # capsule axis is the geom z axis
-                lowest = d.geom_xpos[self._feet, 2] - axis_z * m.geom_size[self._feet, 1] - m.geom_size[self._feet, 0]
-                self.state[w, 3] -= float(np.min(lowest))  # qpos[2]: pelvis height
-                mujoco.mj_setState(m, d, self.state[w], FULL_STATE)
-            d.ctrl[:] = ctrl[w]
-            d.xfrc_applied[:] = 0.0
-            d.xfrc_applied[self._pelvis, :3] = self.base_force_w[w]
-            d.xfrc_applied[self._pelvis, 3:] = self.base_torque_w[w]
-            mujoco.mj_forward(m, d)
-            self.sensordata[w] = d.sensordata
+            self.sensordata[w] = forward_world(self.models[w], self._scratch, self.state[w], ctrl[w], self._pelvis,
+                                               self.base_force_w[w], self.base_torque_w[w], feet)
         self._state_prev[ids] = self.state[ids]
 
     def _write_wrench(self, ids: np.ndarray) -> None:
@@ -392,6 +284,8 @@ class BatchedSim:
         torque = self._kp * (self._control[:, -1, :nu] - prev_qpos[:, 7:]) - self._kd * prev_qvel[:, 6:]
         self.actuator_torque = np.clip(torque, self._force_lo, self._force_hi)
         """(N, nu) joint torques of the last substep (N m)."""
+        self.sensor_base_pos_w = prev_qpos[:, :3].copy()
+        """(N, 3) pelvis position, world frame, at the sensor instant (one physics step before ``base_pos_w``)."""
         sd, si = self.sensordata, self._sensors
         self.keypoint_pos_w = sd[:, si.keypoint_pos_w].reshape(n, -1, 3)
         """(N, 7, 3) keypoint positions, world frame (at the sensor instant)."""
@@ -410,7 +304,7 @@ class BatchedSim:
                 "base_lin_vel_b": to_base_frame(rot, self.base_lin_vel_w),
                 "base_ang_vel_w": to_world_frame(rot, self.base_ang_vel_b),
                 "projected_gravity_b": projected_gravity(rot),
-                "keypoint_pos_b": to_base_frame(rot_prev, self.keypoint_pos_w - prev_qpos[:, None, :3]),
+                "keypoint_pos_b": to_base_frame(rot_prev, self.keypoint_pos_w - self.sensor_base_pos_w[:, None, :]),
             }
         return self._frames
 
@@ -440,36 +334,23 @@ class BatchedSim:
         return self._frame_arrays()["keypoint_pos_b"]
 
     # -- exact resume ------------------------------------------------------------------------
-    _STATE_ARRAYS = ("state", "_state_prev", "sensordata", "_control", "base_force_w", "base_torque_w",
-                     "last_targets", "failures")
+    def _evolving_arrays(self) -> dict[str, np.ndarray]:
+        """Every array that changes while stepping, by its snapshot key (views, not copies)."""
+        return {"state": self.state, "state_prev": self._state_prev, "sensordata": self.sensordata,
+                "control": self._control, "base_force_w": self.base_force_w, "base_torque_w": self.base_torque_w,
+                "last_targets": self.last_targets, "failures": self.failures,
+                "push_time_left_s": self._pushes.time_left_s}
 
     def get_state(self) -> tuple[dict[str, np.ndarray], str]:
         """Everything that evolves while stepping: arrays, plus JSON (RNG states, counters).
 
         Startup parameters are not included: the same ``SimCfg`` draws them again identically.
         """
-        arrays = {name.lstrip("_"): getattr(self, name).copy() for name in self._STATE_ARRAYS}
-        arrays["push_time_left_s"] = self._pushes.time_left_s.copy()
-        meta = {"failures_total": self.failures_total, "num_envs": self.num_envs,
-                "rng": {t: g.bit_generator.state for t, g in self._rngs.items()}}
-        return arrays, json.dumps(meta)
+        return pack_snapshot(self._evolving_arrays(), self._rngs, self.failures_total, self.num_envs)
 
     def set_state(self, arrays: dict[str, np.ndarray], meta_json: str) -> None:
         """Restore what :meth:`get_state` returned, on a simulator built from the same config."""
-        meta = json.loads(meta_json)
-        if meta.get("num_envs") != self.num_envs:
-            raise LwbcError(f"saved simulator state has {meta.get('num_envs')} worlds, this one {self.num_envs}")
-        for name in self._STATE_ARRAYS:
-            key = name.lstrip("_")
-            target = getattr(self, name)
-            value = np.asarray(arrays[key]) if key in arrays else None
-            if value is None or value.shape != target.shape:
-                raise LwbcError(f"saved simulator state: {key!r} missing or not of shape {target.shape}")
-            target[...] = value
-        self._pushes.time_left_s[:] = arrays["push_time_left_s"]
-        self.failures_total = int(meta["failures_total"])
-        for t, g in self._rngs.items():
-            g.bit_generator.state = meta["rng"][t]
+        self.failures_total = unpack_snapshot(arrays, meta_json, self._evolving_arrays(), self._rngs, self.num_envs)
         self._refresh()
 
     # -- observations ------------------------------------------------------------------------

@@ -31,12 +31,10 @@ Optionally a beta-mixture (``beta_start``, decaying linearly to 0 over ``beta_it
 in each world and step the teacher's targets are applied instead with probability beta. It is
 off by default (the paper steps the environment with the student only).
 
-**Relative tracking** (paper, step 4): the teacher's reference is re-anchored to the student's
-own displacement. With p the robot root, p_ref the reference root and d = p - p_ref (horizontal),
-``task.ref_offset_w`` is set to d(t - dt) so that the reference root lies at
-p(t - dt) + (p_ref(t) - p_ref(t - dt)); early in an episode the state at reset stands in for
-t - dt. ``relative_every_step`` slides the window every step; otherwise the anchor is renewed
-once per window. ``relative_tracking=False`` is the paper's No-Rel ablation.
+**Relative tracking** (paper, step 4): before each step ``task.ref_offset_w`` re-anchors the
+teacher's reference to the student's own displacement over the last ``relative_window_s``
+(:class:`~lwbc.train.relative.RelativeTracker`). ``relative_tracking=False`` is the paper's
+No-Rel ablation.
 
 **Exact resume.** A training state holds the network, the optimiser, the iteration, torch's and
 numpy's random streams, the task (``task.get_state``: simulators, episodes, curriculum), the
@@ -66,6 +64,7 @@ from lwbc.policies.students import (
 )
 from lwbc.text.encoders import TextEncoder
 from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
+from lwbc.train.relative import RelativeTracker
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
 
 TRAIN_STATE_VERSION = 1
@@ -136,35 +135,6 @@ def cfg_to_json(cfg: StudentTrainCfg) -> dict[str, Any]:
     d = asdict(cfg)
     d["task"]["randomization"]["terms"] = sorted(d["task"]["randomization"]["terms"])
     return json.loads(json.dumps(d, default=list))
-
-
-class RelativeTracker:
-    """Per-world windows of d = robot root - reference root (horizontal) for relative tracking."""
-
-    def __init__(self, num_envs: int, window_steps: int, every_step: bool = True) -> None:
-        self.window = max(int(window_steps), 1)
-        self.every_step = every_step
-        # slot k % (window + 1) holds d at k steps after reset; the slot after it holds d(k - window)
-        self.ring = np.zeros((num_envs, self.window + 1, 2))
-        self.count = np.zeros(num_envs, dtype=np.int64)
-        self.offset_xy = np.zeros((num_envs, 2))
-
-    def reset(self, world_ids: np.ndarray, diff_xy: np.ndarray) -> None:
-        """Start windows at the (k, 2) current differences (near zero after reference-state init)."""
-        ids = np.asarray(world_ids, dtype=np.int64)
-        self.ring[ids] = np.asarray(diff_xy)[:, None, :]
-        self.count[ids] = 0
-        self.offset_xy[ids] = diff_xy
-
-    def update(self, diff_xy: np.ndarray) -> np.ndarray:
-        """Record this step's (N, 2) differences; return the (N, 2) reference offset to apply."""
-        rows = np.arange(len(self.count))
-        slots = self.ring.shape[1]
-        self.ring[rows, self.count % slots] = diff_xy
-        due = np.ones(len(rows), bool) if self.every_step else (self.count % self.window == 0)
-        self.offset_xy[due] = self.ring[rows, (self.count + 1) % slots][due]
-        self.count += 1
-        return self.offset_xy.copy()
 
 
 def load_teacher(path: str | os.PathLike[str], action_scale_rad: float) -> tuple[torch.nn.Module, dict[str, Any]]:
@@ -379,8 +349,9 @@ class StudentTrainer:
     def save(self) -> Path:
         """Write the full training state (exact resume), update ``latest``, prune old states."""
         task_arrays, task_json = self.task.get_state()
-        runtime = {"history": self.history.array, "history_count": self.history._count,
-                   "history_fresh": self.history._fresh, "world_caption": self.world_caption,
+        hist = self.history.get_state()
+        runtime = {"history": hist["array"], "history_count": hist["count"],
+                   "history_fresh": hist["fresh"], "world_caption": self.world_caption,
                    "tracker_ring": self.tracker.ring, "tracker_count": self.tracker.count,
                    "tracker_offset": self.tracker.offset_xy}
         state = {
@@ -428,8 +399,7 @@ class StudentTrainer:
         torch.set_rng_state(state["torch_rng"])
         self.task.set_state({k: v.numpy() for k, v in state["task_arrays"].items()}, state["task_json"])
         rt = {k: v.numpy() for k, v in state["runtime"].items()}
-        self.history.array, self.history._count, self.history._fresh = (
-            rt["history"].copy(), rt["history_count"].copy(), rt["history_fresh"].copy())
+        self.history.set_state({"array": rt["history"], "count": rt["history_count"], "fresh": rt["history_fresh"]})
         self.world_caption[:] = rt["world_caption"]
         self.tracker.ring[...], self.tracker.count[...] = rt["tracker_ring"], rt["tracker_count"]
         self.tracker.offset_xy[...] = rt["tracker_offset"]

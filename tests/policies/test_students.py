@@ -160,6 +160,42 @@ def test_reset_before_first_step_and_bad_ids() -> None:
         buf.reset([1, 7])
 
 
+def test_history_state_round_trip_continues_identically() -> None:
+    """A restored history (exact training resume) samples and resets exactly like the original."""
+    rng = np.random.default_rng(0)
+    a = HistoryBuffer(steps=3, obs_dim=2, stride=5)
+    for _ in range(7):
+        a.push(rng.standard_normal((2, 2)).astype(np.float32))
+    a.reset([1])
+    b = HistoryBuffer(steps=3, obs_dim=2, stride=5)
+    b.set_state(a.get_state())
+    for _ in range(6):
+        obs = rng.standard_normal((2, 2)).astype(np.float32)
+        np.testing.assert_array_equal(a.push(obs), b.push(obs))
+        np.testing.assert_array_equal(a.array, b.array)
+
+
+def test_history_state_is_a_copy() -> None:
+    """Later pushes do not change a state already taken, so a saved snapshot stays what it was."""
+    buf = HistoryBuffer(steps=2, obs_dim=1, stride=1)
+    buf.push(np.ones((1, 1), np.float32))
+    state = buf.get_state()
+    buf.push(np.full((1, 1), 5.0, np.float32))
+    np.testing.assert_array_equal(state["array"][0, :, 0], [1.0, 1.0])
+    assert state["count"].tolist() == [1]
+
+
+def test_history_set_state_rejects_other_shapes() -> None:
+    """A history saved with another length or observation size fails with the expected shapes named."""
+    buf = HistoryBuffer(steps=2, obs_dim=1, stride=1)
+    other = HistoryBuffer(steps=3, obs_dim=1, stride=1)
+    other.push(np.zeros((2, 1), np.float32))
+    with pytest.raises(LwbcError, match=r"expected \(N, 2, 1\), \(N,\), \(N,\)"):
+        buf.set_state(other.get_state())
+    with pytest.raises(LwbcError, match="lacks 'fresh'"):
+        buf.set_state({"array": np.zeros((1, 2, 1)), "count": np.zeros(1)})
+
+
 def _policy(reuse: bool) -> StudentPolicy:
     enc = HashingEncoder(D)
     net = _cvae()

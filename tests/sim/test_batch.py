@@ -56,6 +56,27 @@ def test_one_control_step_equals_four_plain_mujoco_steps() -> None:
         assert np.isclose(sim.time_s[1], 0.02)
 
 
+
+def test_sensor_base_pos_is_the_pelvis_of_the_sensor_instant() -> None:
+    """Root-relative keypoints need the pelvis of the same instant as the keypoint sensors (3 of 4 substeps)."""
+    with BatchedSim(make_sim_cfg(2, seed=0, threads=1)) as sim:
+        np.testing.assert_array_equal(sim.sensor_base_pos_w, sim.base_pos_w)  # after a reset: one instant
+        sim.qvel[:, 0] = 1.0  # walking pace: 5 ms of travel separates the two instants by 5 mm
+        targets = _home(sim) + 0.1
+        m = sim.models[0]
+        d = mujoco.MjData(m)
+        mujoco.mj_setState(m, d, sim.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        sim.step(targets)
+        d.ctrl[:] = targets[0]
+        for _ in range(3):
+            mujoco.mj_step(m, d)
+        assert np.allclose(sim.sensor_base_pos_w[0], d.qpos[:3], atol=1e-10)
+        assert np.linalg.norm(sim.base_pos_w[0] - sim.sensor_base_pos_w[0]) > 2e-3
+        mujoco.mj_forward(m, d)
+        torso = d.site("kp_torso").xpos
+        rel_b = d.xmat[m.body("pelvis").id].reshape(3, 3).T @ (torso - d.qpos[:3])
+        assert np.allclose(sim.keypoint_pos_b[0, 0], rel_b, atol=1e-8)
+
 def test_reset_of_a_subset_leaves_the_other_worlds_untouched() -> None:
     """Resetting worlds 1 and 3 must not disturb 0 and 2 (state, wrench, clocks)."""
     with BatchedSim(make_sim_cfg(4, seed=1, threads=2, randomization=make_randomization_cfg())) as sim:

@@ -11,7 +11,8 @@ import torch
 
 from lwbc.errors import LwbcError
 from lwbc.text import make_text_encoder
-from lwbc.train.student import RelativeTracker, StudentTrainer, make_student_train_cfg
+from lwbc.train.relative import RelativeTracker
+from lwbc.train.student import StudentTrainer, make_student_train_cfg
 from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
 
 
