@@ -56,3 +56,26 @@ def plot_learning_curve(history: list[dict], png: str | Path, smooth: int = 20) 
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return png
+
+
+def tracking_table(summary: dict, policy: str) -> str:
+    """Markdown table of a tracking evaluation (overall and per difficulty) from ``summary.json``."""
+    aggregates = summary["aggregates"][policy]
+    rows = [("overall", aggregates["overall"])]
+    rows += [(name, values) for name, values in sorted(aggregates.get("by_difficulty", {}).items())]
+    metrics = [("success", "success", "{:.1%}"), ("motion_quality", "motion quality", "{:.3f}"),
+               ("keypoint_error_mm", "keypoint error (mm)", "{:.0f}"),
+               ("root_keypoint_error_mm", "root-relative keypoint error (mm)", "{:.0f}"),
+               ("joint_error_rad", "joint error (rad)", "{:.3f}")]
+    lines = ["| clips | " + " | ".join(label for _, label, _ in metrics) + " |",
+             "|---" * (len(metrics) + 1) + "|"]
+    for name, values in rows:
+        cells = []
+        for key, _, fmt in metrics:
+            entry = values.get(key)
+            if isinstance(entry, dict):
+                cells.append(f"{fmt.format(entry['mean'])} [{fmt.format(entry['ci_low'])}, {fmt.format(entry['ci_high'])}]")
+            else:
+                cells.append("n/a")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

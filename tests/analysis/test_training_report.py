@@ -26,3 +26,13 @@ def test_missing_run_is_one_clear_error(tmp_path) -> None:
     """A folder without a run names what is missing."""
     with pytest.raises(LwbcError, match="no teacher run"):
         read_training_history(tmp_path)
+
+
+def test_tracking_table_shows_means_and_cis() -> None:
+    """The teacher report's table prints each metric as mean [CI] per difficulty."""
+    from lwbc.analysis.training_report import tracking_table
+
+    agg = {"mean": 0.5, "ci_low": 0.4, "ci_high": 0.6, "n": 4}
+    summary = {"aggregates": {"t": {"overall": {"success": agg}, "by_difficulty": {"easy": {"success": agg}}}}}
+    table = tracking_table(summary, "t")
+    assert "| overall | 50.0% [40.0%, 60.0%] |" in table and "| easy |" in table and "n/a" in table
