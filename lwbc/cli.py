@@ -82,6 +82,24 @@ def _replay(args: argparse.Namespace) -> int:
                       fps=args.fps, max_frames=args.max_frames, as_json=args.json)
 
 
+def _report(args: argparse.Namespace) -> int:
+    from lwbc.analysis.report_cli import run_report
+
+    return run_report(args.dir, as_json=args.json)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from lwbc.analysis.report_cli import run_compare
+
+    return run_compare(args.dir_a, args.dir_b, out=args.out, as_json=args.json)
+
+
+def _tsne(args: argparse.Namespace) -> int:
+    from lwbc.analysis.report_cli import run_tsne_cli
+
+    return run_tsne_cli(args.policy, args.suite, args.out, as_json=args.json, motions=args.motions)
+
+
 def _train_student(args: argparse.Namespace) -> int:
     from lwbc.train.student_run import run_train_student
 
@@ -179,6 +197,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-frames", type=int, default=None, help="render at most this many frames")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_replay)
+
+    p = sub.add_parser("report", help="rebuild report.md and figures of an `lwbc eval` result folder")
+    p.add_argument("dir", help="result folder written by lwbc eval")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_report)
+
+    p = sub.add_parser("compare", help="paired differences (B - A) between two result folders of one suite")
+    p.add_argument("dir_a", help="baseline result folder")
+    p.add_argument("dir_b", help="result folder compared against the baseline")
+    p.add_argument("--out", default=None, help="where to write comparison.md / .json (default: DIR_B)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_compare)
+
+    p = sub.add_parser("tsne", help="t-SNE of a CVAE's latent means (checkpoint, result folder or latents.npz)")
+    p.add_argument("--policy", required=True, help="CVAE checkpoint, result folder or latents.npz")
+    p.add_argument("--suite", default=None, help="commands suite whose commands to roll out (default: 9 built-in)")
+    p.add_argument("--out", required=True, help="output PNG")
+    p.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_tsne)
 
     p = sub.add_parser("train", help="train policies")
     tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT")

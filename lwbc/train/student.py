@@ -413,7 +413,11 @@ class StudentTrainer:
         train_config = {**cfg_to_json(self.cfg), "iteration": self.iteration, "motions": self.motions_id,
                         "teacher": self.teacher_path, "teacher_digest": self.teacher_digest,
                         "loss": "sum_j (a_T - a_S)^2 in raw action units + lambda_kl * KL (cvae)",
-                        "final_loss": self.log_history[-1]["loss"] if self.log_history else None}
+                        "final_loss": self.log_history[-1]["loss"] if self.log_history else None,
+                        # the paper's "imitation loss": the behaviour-cloning term alone, comparable
+                        # between CVAE and MLP students
+                        "final_imitation_loss": (self.log_history[-1]["action_mse"]
+                                                 if self.log_history else None)}
         meta = make_meta(self.cfg.arch, self.student_cfg.to_dict(), self.contract, text_encoder=self.encoder,
                          train_config=train_config)
         return save_checkpoint(path, self.student, meta)
