@@ -8,7 +8,9 @@ Result folder (``--out``, default ``eval/<suite name>``):
   refuses a folder made by a different run;
 - ``summary.json``: format version, suite, policies with their checkpoint SHA-256, seeds, package
   versions, and per policy the aggregates with bootstrap 95 % CIs (overall, easy / hard, per
-  clip or command), plus paired differences of every further policy against the first;
+  clip or command), plus paired differences of every further policy against the first; the
+  paper experiments' aggregates under ``by_experiment`` (see :func:`summarise`);
+- ``artifacts/<policy>/*.npz`` for the latent, interpolation and transitions experiments;
 - ``mcap/<policy>/<clip>_seed<k>.mcap`` when the suite sets ``[recording] mcap = true``: one
   rollout per episode, for ``lwbc replay``.
 """
@@ -34,7 +36,11 @@ SUMMARY_FORMAT_VERSION = 1
 
 
 def read_commands_file(path: str) -> list[str]:
-    """Text commands, one per line (blank lines and lines starting with '#' are skipped)."""
+    """Text commands, one per line (blank lines and lines starting with '#' are skipped).
+
+    For a suite with a ``[generalization]`` table the same file is read as its command table
+    (``category, expected_clip, text`` per line, :func:`lwbc.eval.generalization.parse_command_table`).
+    """
     file = Path(path)
     try:
         lines = file.read_text(encoding="utf-8").splitlines()
@@ -51,24 +57,53 @@ def _aggregates(rows: pd.DataFrame) -> dict[str, dict[str, Any]]:
             for metric, group in rows.groupby("metric", sort=False)}
 
 
+def _by_experiment(rows: pd.DataFrame) -> dict[str, dict[str, Any]]:
+    """Per experiment: every metric's aggregate, plus ``by_category`` when the experiment has categories."""
+    out: dict[str, dict[str, Any]] = {}
+    for experiment, group in rows.groupby("experiment", sort=False):
+        entry: dict[str, Any] = _aggregates(group)
+        categories = group[group["category"] != ""]
+        if len(categories):
+            entry["by_category"] = {c: _aggregates(g) for c, g in categories.groupby("category", sort=False)}
+        out[str(experiment)] = entry
+    return out
+
+
+def _paired(rows: pd.DataFrame, base: str, other: str) -> dict[str, Any]:
+    diffs = {}
+    for metric in rows["metric"].unique():
+        table = rows[rows["metric"] == metric].pivot_table(index="episode", columns="policy", values="value",
+                                                           dropna=False)
+        if base in table and other in table:
+            diffs[metric] = paired_difference(table[other].to_numpy(), table[base].to_numpy()).to_dict()
+    return diffs
+
+
 def summarise(rows: pd.DataFrame, policies: list[EvalPolicy]) -> dict[str, Any]:
-    """Aggregates per policy (overall, by difficulty, per item) and paired differences vs the first policy."""
+    """Aggregates per policy and paired differences vs the first policy.
+
+    ``overall`` / ``by_difficulty`` / ``per_item`` (and a comparison's ``difference``) cover the
+    tracking episodes ([episodes]); every experiment, tracking included, is also aggregated under
+    ``by_experiment[experiment][metric]`` (with ``by_category[category][metric]`` where the
+    experiment has categories) and compared under the comparison's ``by_experiment``.
+    """
+    if "experiment" not in rows:
+        rows = rows.assign(experiment="tracking", category="")
     out: dict[str, Any] = {"aggregates": {}, "comparisons": []}
     for policy in policies:
         mine = rows[rows["policy"] == policy.name]
+        track = mine[mine["experiment"] == "tracking"]
         out["aggregates"][policy.name] = {
-            "overall": _aggregates(mine),
-            "by_difficulty": {d: _aggregates(g) for d, g in mine.groupby("difficulty")},
-            "per_item": {item: _aggregates(g) for item, g in mine.groupby("item", sort=False)},
+            "overall": _aggregates(track),
+            "by_difficulty": {d: _aggregates(g) for d, g in track.groupby("difficulty")},
+            "per_item": {item: _aggregates(g) for item, g in track.groupby("item", sort=False)},
+            "by_experiment": _by_experiment(mine),
         }
     base = policies[0]
     for other in policies[1:]:
-        diffs = {}
-        for metric in rows["metric"].unique():
-            table = rows[rows["metric"] == metric].pivot_table(index="episode", columns="policy", values="value")
-            if base.name in table and other.name in table:
-                diffs[metric] = paired_difference(table[other.name].to_numpy(), table[base.name].to_numpy()).to_dict()
-        out["comparisons"].append({"policy": other.name, "baseline": base.name, "difference": diffs})
+        by_exp = {str(e): _paired(g, base.name, other.name) for e, g in rows.groupby("experiment", sort=False)}
+        out["comparisons"].append({"policy": other.name, "baseline": base.name,
+                                   "difference": by_exp.get("tracking", {}), "by_experiment": by_exp})
     return out
 
 
@@ -99,7 +134,9 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
         for metric, agg in aggs["overall"].items():
             overall[metric] = agg["mean"]
             overall[f"{metric}_ci"] = [agg["ci_low"], agg["ci_high"]]
-        out[name] = {"overall": overall,
+        by_exp = {e: {m: a["mean"] for m, a in aggs_e.items() if m != "by_category"}
+                  for e, aggs_e in aggs.get("by_experiment", {}).items() if e != "tracking"}
+        out[name] = {"overall": overall, "by_experiment": by_exp,
                      "by_difficulty": {d: means(a) for d, a in aggs["by_difficulty"].items()},
                      "per_item": {i: means(a) for i, a in aggs["per_item"].items()}}
     return out
@@ -118,6 +155,13 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     loaded = [load_eval_policy(spec) for spec in policies]
     _unique_names(loaded)
     command_list = read_commands_file(commands) if commands else None
+    command_table = None
+    if commands and cfg.generalization is not None:
+        from lwbc.eval.generalization import parse_command_table
+
+        command_table = parse_command_table(Path(commands).read_text(encoding="utf-8"), commands)
+    # a [generalization] table takes the file; clip episodes take no commands
+    episode_commands = command_list if cfg.episodes.source == "commands" or command_table is None else None
     clips, motions_id = resolve_motions(motions)
     out_dir = Path(out) if out else Path("eval") / cfg.name
     identity = _run_identity(cfg, loaded, motions_id, command_list)
@@ -129,9 +173,9 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
                         "--resume needs the same arguments, or choose another --out")
     out_dir.mkdir(parents=True, exist_ok=True)
     run_file.write_text(json.dumps(identity, indent=2))
-    num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, command_list))
+    num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, episode_commands))
     try:
-        rows = run_suite(cfg, clips, loaded, out_dir, resume, command_list, threads)
+        rows = run_suite(cfg, clips, loaded, out_dir, resume, episode_commands, threads, command_table)
     except KeyboardInterrupt:
         print(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "
               "to finish the rest", file=sys.stderr)

@@ -18,6 +18,10 @@ With ``[recording] mcap = true`` every episode is also written to
 from, the PD targets it applied, the command text (students), the latent (CVAE) and, for clip
 episodes, the reference keypoints of that instant. A file is closed with its metrics when the
 episode ends, and every open file is closed (still a valid MCAP file) when the run stops early.
+
+After the episodes, :func:`run_suite` runs the suite's paper-experiment tables
+(:mod:`lwbc.eval.experiments`); their rows share ``metrics.csv`` (``experiment`` column), and the
+episodes above are the ``tracking`` experiment.
 """
 
 from __future__ import annotations
@@ -45,7 +49,11 @@ from lwbc.sim.randomization import TERMS, RandomizationCfg, make_randomization_c
 from lwbc.train.task import TaskCfg, TrackingTask
 
 CSV_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficulty", "seed", "command",
-                                "steps", "terminated", "metric", "value")
+                                "steps", "terminated", "metric", "value", "experiment", "category")
+"""``experiment``: ``tracking`` for the [episodes] rows, else the experiment table's name
+(:mod:`lwbc.eval.experiments`); ``category``: the experiment's grouping ('' when none)."""
+LEGACY_CSV_COLUMNS: tuple[str, ...] = CSV_COLUMNS[:11]
+"""Columns of files written before the experiments existed (read as ``tracking``, '')."""
 
 
 @dataclass(frozen=True)
@@ -246,7 +254,8 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
         raise LwbcError(f"clip {missing!r} has no caption, so the student {policy.source} has no command for it")
     cfg = TaskCfg(num_envs=n, seed=seed, threads=threads, randomization=make_suite_randomization(suite),
                   episode_length_s=1e9, curriculum=False,
-                  max_keypoint_err_m=math.inf if reference_free else TaskCfg.max_keypoint_err_m)
+                  max_keypoint_err_m=math.inf if reference_free else TaskCfg.max_keypoint_err_m,
+                  max_keypoint_height_err_m=math.inf if reference_free else TaskCfg.max_keypoint_height_err_m)
     task = _EpisodeTask(cfg, clips)
     recorder: EpisodeRecorder | None = None
     try:
@@ -303,41 +312,61 @@ def episode_rows(policy_name: str, episode: Episode, steps: int, terminated: boo
     """The ``metrics.csv`` rows of one finished episode (one per metric)."""
     base = {"policy": policy_name, "episode": episode.episode_id, "item": episode.item, "clip": episode.clip,
             "difficulty": episode.difficulty, "seed": episode.seed, "command": episode.command,
-            "steps": steps, "terminated": terminated}
+            "steps": steps, "terminated": terminated, "experiment": "tracking", "category": ""}
     return [{**base, "metric": name, "value": float(value)} for name, value in values.items()]
 
 
-def _read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
-    """Rows of episodes whose every metric was written (a row cut off by Ctrl-C is dropped)."""
-    if not csv_path.is_file():
-        return pd.DataFrame(columns=list(CSV_COLUMNS))
+def read_metrics_csv(csv_path: Path) -> pd.DataFrame:
+    """A ``metrics.csv`` as written (old files without ``experiment`` / ``category`` get ``tracking`` / '')."""
     try:
         rows = pd.read_csv(csv_path, on_bad_lines="skip", keep_default_na=False,
-                           dtype={"command": str, "item": str, "clip": str})
+                           dtype={"command": str, "item": str, "clip": str, "category": str, "experiment": str})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise LwbcError(f"{csv_path}: cannot read the finished episodes to resume ({err})") from err
+        raise LwbcError(f"{csv_path}: cannot read the finished episodes ({err})") from err
+    if list(rows.columns) == list(LEGACY_CSV_COLUMNS):
+        rows["experiment"], rows["category"] = "tracking", ""
     if list(rows.columns) != list(CSV_COLUMNS):
         raise LwbcError(f"{csv_path}: not a metrics file of this lwbc (columns {list(rows.columns)})")
+    return rows
+
+
+def _read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
+    """Rows of episodes whose every metric was written (a row cut off by Ctrl-C is dropped).
+
+    Tracking episodes need every suite metric with a number; experiment rows are kept when their
+    value is a number or an explicit ``nan`` (a metric undefined for that episode).
+    """
+    if not csv_path.is_file():
+        return pd.DataFrame(columns=list(CSV_COLUMNS))
+    rows = read_metrics_csv(csv_path)
+    text = rows["value"].astype(str)
     rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
-    rows = rows[rows["metric"].isin(metric_names) & rows["value"].notna()]
-    complete = rows.groupby(["policy", "episode"])["metric"].transform("nunique") == len(metric_names)
-    return rows[complete].drop_duplicates(["policy", "episode", "metric"])
+    tracking = rows["experiment"] == "tracking"
+    track = rows[tracking & rows["metric"].isin(metric_names) & rows["value"].notna()]
+    complete = track.groupby(["policy", "episode"])["metric"].transform("nunique") == len(metric_names)
+    other = rows[~tracking & (rows["value"].notna() | (text.str.lower() == "nan"))]
+    return pd.concat([track[complete], other]).drop_duplicates(["policy", "episode", "metric"])
 
 
 def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, resume: bool,
-              commands: list[str] | None = None, threads: int = 0) -> pd.DataFrame:
+              commands: list[str] | None = None, threads: int = 0,
+              command_table: tuple[tuple[str, str, str], ...] | None = None) -> pd.DataFrame:
     """Run every episode for every policy; append rows to ``out_dir/metrics.csv`` as episodes end.
 
     With ``resume`` the episodes already in ``metrics.csv`` are kept and only the rest run (a
     partly finished batch is rerun whole, deterministically, and only its missing rows written;
-    its MCAP files, when recorded, are rewritten with the same content). Returns all rows.
+    its MCAP files, when recorded, are rewritten with the same content). The suite's experiment
+    tables run afterwards (:func:`lwbc.eval.experiments.run_experiments`; ``command_table``
+    replaces the generalisation commands). Returns all rows.
     """
+    from lwbc.eval.experiments import run_experiments
+
     from tqdm import tqdm
 
     csv_path = out_dir / "metrics.csv"
     out_dir.mkdir(parents=True, exist_ok=True)
     done = _read_done(csv_path, suite.metrics.names) if resume else pd.DataFrame(columns=list(CSV_COLUMNS))
-    done.to_csv(csv_path, index=False)  # rewritten whole: drops any row cut off mid-write
+    done.to_csv(csv_path, index=False, na_rep="nan")  # rewritten whole: drops any row cut off mid-write
     finished = set(zip(done["policy"], done["episode"]))
     dt_s = 1.0 / make_g1_cfg().control_hz
     episodes = plan_episodes(suite, clips, dt_s, commands)
@@ -361,8 +390,11 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
                         rows.to_csv(csv_path, mode="a", header=False, index=False)
                         finished.add((policy.name, episode.episode_id))
                         bar.update(1)
+    run_experiments(suite, clips, policies, out_dir, done if resume else done.iloc[0:0], CSV_COLUMNS, threads,
+                    command_table)
     return _read_done(csv_path, suite.metrics.names)
 
 
-__all__ = ["CSV_COLUMNS", "Episode", "make_suite_randomization", "plan_episodes", "batches", "episode_metrics",
+__all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "read_metrics_csv", "Episode",
+           "make_suite_randomization", "plan_episodes", "batches", "episode_metrics",
            "file_stem", "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "run_suite"]

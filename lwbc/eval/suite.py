@@ -30,6 +30,14 @@ whether to record MCAP files::
     [recording]
     mcap = false
 
+    # paper experiments (lwbc.eval.experiments): a table that is present runs after the episodes
+    [generalization]        # unseen commands: [category, expected_clip, text] rows, length_s, seeds, perturbed
+    [interpolation]         # command_a, command_b, alphas, start_clip, length_s, seeds, perturbed
+    [latent]                # commands ([category, text]), mirrors ([text, text]), start_clip, length_s,
+                            # seeds, standing_s, neighbors, perturbed
+    [transitions]           # sequences (lists of commands), hold_s, window_s, start_clip, seeds, perturbed
+    [stability]             # clips, length_s, seeds, perturbed (default true: the [perturbations] above)
+
 Every key is optional except ``format_version`` and ``name``; an unknown key, a wrong type or
 an out-of-range value raises :class:`~lwbc.errors.LwbcError` naming the file, the line where
 the key sits, the key and the allowed keys or values.
@@ -116,6 +124,78 @@ class RecordingCfg:
 
 
 @dataclass(frozen=True)
+class GeneralizationCfg:
+    """``[generalization]``: unseen text commands scored against the clip a person would expect."""
+
+    commands: tuple[tuple[str, str, str], ...] = ()
+    """``[category, expected_clip, text]`` rows; category is similar, moderate or different."""
+    length_s: float = 4.0
+    seeds: int = 1
+    perturbed: bool = False
+    """Apply the suite's ``[perturbations]`` (else none)."""
+
+
+@dataclass(frozen=True)
+class InterpolationCfg:
+    """``[interpolation]``: blends between two commands in latent and in text-embedding space."""
+
+    command_a: str = "a man walks forward briskly"
+    command_b: str = "a person shuffles from left to right, then shuffles back to the left"
+    alphas: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+    start_clip: str = ""
+    """Clip whose first frame is the start pose ("": the first clip)."""
+    length_s: float = 4.0
+    seeds: int = 1
+    perturbed: bool = False
+
+
+@dataclass(frozen=True)
+class LatentCfg:
+    """``[latent]``: CVAE latent means collected per command, with category and mirror structure."""
+
+    commands: tuple[tuple[str, str], ...] = ()
+    """``[category, text]`` rows."""
+    mirrors: tuple[tuple[str, str], ...] = ()
+    """``[text, mirror text]`` pairs (both must be among ``commands``)."""
+    start_clip: str = ""
+    length_s: float = 3.0
+    seeds: int = 2
+    standing_s: float = 0.5
+    """Initial phase treated as standing."""
+    neighbors: int = 5
+    """k of the k-NN category classifier."""
+    perturbed: bool = False
+
+
+@dataclass(frozen=True)
+class TransitionsCfg:
+    """``[transitions]``: command sequences without reset."""
+
+    sequences: tuple[tuple[str, ...], ...] = ()
+    """Each a list of commands, held ``hold_s`` each."""
+    hold_s: float = 3.0
+    window_s: float = 0.5
+    """Half-width of the window around a switch."""
+    start_clip: str = ""
+    seeds: int = 1
+    perturbed: bool = False
+
+
+@dataclass(frozen=True)
+class StabilityCfg:
+    """``[stability]``: survival over long episodes under perturbations."""
+
+    clips: tuple[str, ...] = ()
+    """Clips to run (students follow each clip's first caption); empty: every clip."""
+    length_s: float = 20.0
+    seeds: int = 1
+    perturbed: bool = True
+
+
+GENERALIZATION_CATEGORIES: tuple[str, ...] = ("similar", "moderate", "different")
+
+
+@dataclass(frozen=True)
 class SuiteCfg:
     """A parsed suite file."""
 
@@ -126,6 +206,12 @@ class SuiteCfg:
     perturbations: PerturbationsCfg = field(default_factory=PerturbationsCfg)
     metrics: MetricsCfg = field(default_factory=MetricsCfg)
     recording: RecordingCfg = field(default_factory=RecordingCfg)
+    generalization: GeneralizationCfg | None = None
+    interpolation: InterpolationCfg | None = None
+    latent: LatentCfg | None = None
+    transitions: TransitionsCfg | None = None
+    stability: StabilityCfg | None = None
+    """Paper experiments: a table present in the file runs that experiment after the episodes."""
     source_path: str = ""
     """The file it was read from (empty when built in code)."""
 
@@ -157,10 +243,46 @@ class SuiteCfg:
         if not 0 < low <= high:
             raise LwbcError(f"{where}: [perturbations] push_interval_s must be [low, high] with 0 < low <= high, "
                             f"got {list(pert.push_interval_s)}")
+        self._check_experiments(where)
+
+    def _check_experiments(self, where: str) -> None:
+        for table in EXPERIMENT_TABLES:
+            section = getattr(self, table)
+            if section is None:
+                continue
+            if section.seeds < 1:
+                raise LwbcError(f"{where}: [{table}] seeds must be >= 1, got {section.seeds}")
+            for key in ("length_s", "hold_s", "window_s", "standing_s"):
+                value = getattr(section, key, 1.0)
+                if not (value > 0 and math.isfinite(value)):
+                    raise LwbcError(f"{where}: [{table}] {key} must be > 0, got {value}")
+        gen, lat, tra, interp = self.generalization, self.latent, self.transitions, self.interpolation
+        if gen is not None:
+            for category, _, text in gen.commands:
+                if category not in GENERALIZATION_CATEGORIES:
+                    raise LwbcError(f"{where}: [generalization] commands: " + choices_message(
+                        "category", category, GENERALIZATION_CATEGORIES) + f" (command {text!r})")
+        if interp is not None and (not interp.alphas or not all(0.0 <= a <= 1.0 for a in interp.alphas)):
+            raise LwbcError(f"{where}: [interpolation] alphas must be a non-empty list of numbers in [0, 1], "
+                            f"got {list(interp.alphas)}")
+        if lat is not None:
+            texts = [t for _, t in lat.commands]
+            for pair in lat.mirrors:
+                for text in pair:
+                    if text not in texts:
+                        raise LwbcError(f"{where}: [latent] mirrors: {text!r} is not one of the [latent] commands")
+            if lat.neighbors < 1:
+                raise LwbcError(f"{where}: [latent] neighbors must be >= 1, got {lat.neighbors}")
+        if tra is not None and any(not seq for seq in tra.sequences):
+            raise LwbcError(f"{where}: [transitions] sequences: every sequence needs at least one command")
 
 
+EXPERIMENT_TABLES: tuple[str, ...] = ("generalization", "interpolation", "latent", "transitions", "stability")
+"""Suite tables of the paper experiments, in the order they run."""
 _TABLES: dict[str, type] = {"episodes": EpisodesCfg, "perturbations": PerturbationsCfg, "metrics": MetricsCfg,
-                            "recording": RecordingCfg}
+                            "recording": RecordingCfg, "generalization": GeneralizationCfg,
+                            "interpolation": InterpolationCfg, "latent": LatentCfg, "transitions": TransitionsCfg,
+                            "stability": StabilityCfg}
 _TOP_KEYS: tuple[str, ...] = ("format_version", "name", "description", *_TABLES)
 
 
@@ -209,6 +331,20 @@ def _convert(value: Any, annotation: str, where: str) -> Any:
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
             raise fail("a list of two numbers")
         return (float(value[0]), float(value[1]))
+    if annotation == "tuple[float, ...]":
+        if not isinstance(value, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                  for v in value):
+            raise fail("a list of numbers")
+        return tuple(float(v) for v in value)
+    rows = re.fullmatch(r"tuple\[tuple\[(str(?:, str)*)(, \.\.\.)?\], \.\.\.\]", annotation)
+    if rows:
+        width = None if rows.group(2) else rows.group(1).count("str")
+        shape = "lists of strings" if width is None else f"lists of {width} strings"
+        if not isinstance(value, list) or not all(
+                isinstance(row, list) and (width is None or len(row) == width) and all(isinstance(v, str) for v in row)
+                for row in value):
+            raise fail(f"a list of {shape}")
+        return tuple(tuple(row) for row in value)
     raise AssertionError(f"no converter for {annotation}")  # a schema field without a converter
 
 
@@ -279,6 +415,7 @@ def load_suite(suite: str) -> SuiteCfg:
 
 __all__ = [
     "SUITE_FORMAT_VERSION", "SHIPPED_SUITES_DIR", "METRIC_NAMES", "REFERENCE_METRICS", "SOURCES",
-    "EpisodesCfg", "PerturbationsCfg", "MetricsCfg", "RecordingCfg", "SuiteCfg", "parse_suite",
-    "load_suite", "resolve_suite_path", "shipped_suite_names",
+    "EpisodesCfg", "PerturbationsCfg", "MetricsCfg", "RecordingCfg", "GeneralizationCfg", "InterpolationCfg",
+    "LatentCfg", "TransitionsCfg", "StabilityCfg", "GENERALIZATION_CATEGORIES", "EXPERIMENT_TABLES", "SuiteCfg",
+    "parse_suite", "load_suite", "resolve_suite_path", "shipped_suite_names",
 ]

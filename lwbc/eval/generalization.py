@@ -1,0 +1,134 @@
+"""Unseen-text generalisation: commands never seen in training, scored against the clip a person expects.
+
+Every command names a category (``similar``: a paraphrase of a training caption, ``moderate``: a
+different wording or context, ``different``: a semantically distant request) and the library clip
+a person would expect. Each (command, seed) episode starts at that clip's first frame and runs
+``length_s`` seconds. Metrics per episode:
+
+- ``motion_quality``: :func:`lwbc.eval.metrics.compute_motion_quality` against the expected clip,
+  with root-relative keypoints (each side's pelvis subtracted), so a student that walks the right
+  way but drifts sideways, or starts its gait a step later, is scored on its pose, not its drift;
+  the whole episode counts (a fall scores the lying pose);
+- ``retrieval_accuracy``: 1 when the library clip whose :func:`motion_descriptor` is nearest
+  (Euclidean) to the rollout's is the expected clip. The descriptor is phase-free, so a gait started
+  half a cycle later still matches: mean planar pelvis velocity in the start heading frame (m/s),
+  mean yaw rate (rad/s), pelvis height spread (m), and the mean and standard deviation of every
+  joint angle (rad); clips are described over their first ``length_s`` seconds;
+- ``success``: no fall.
+
+The command table (suite ``[generalization] commands`` or ``lwbc eval --commands FILE``) has one
+command per row: ``category, expected_clip, text``; in a file one row per line, split at the first
+two commas (the text may hold commas), blank and ``#`` lines skipped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lwbc.errors import LwbcError, choices_message
+from lwbc.eval import metrics as M
+from lwbc.eval.drive import (StudentAdapter, Trace, experiment_rows, first_fall_steps, make_free_task, rollout,
+                             steps_for, to_heading_frame, yaw_of)
+from lwbc.eval.policies import EvalPolicy
+from lwbc.eval.suite import GENERALIZATION_CATEGORIES, GeneralizationCfg
+from lwbc.sim.randomization import RandomizationCfg
+
+METRICS: tuple[str, ...] = ("motion_quality", "retrieval_accuracy", "success")
+TABLE_FORMAT = "'category, expected_clip, text' (category: similar, moderate or different)"
+
+
+def parse_command_table(text: str, source: str) -> tuple[tuple[str, str, str], ...]:
+    """Rows ``(category, expected_clip, text)`` of a command table file (see the module docstring)."""
+    rows = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        body = line.strip()
+        if not body or body.startswith("#"):
+            continue
+        parts = [p.strip() for p in body.split(",", 2)]
+        if len(parts) != 3 or not all(parts):
+            raise LwbcError(f"{source}:{number}: expected {TABLE_FORMAT}, got {body!r}")
+        if parts[0] not in GENERALIZATION_CATEGORIES:
+            raise LwbcError(f"{source}:{number}: " + choices_message("category", parts[0], GENERALIZATION_CATEGORIES))
+        rows.append((parts[0], parts[1], parts[2]))
+    if not rows:
+        raise LwbcError(f"{source}: the command table holds no row; expected lines {TABLE_FORMAT}")
+    return tuple(rows)
+
+
+def motion_descriptor(joint_pos: np.ndarray, root_pos_w: np.ndarray, root_quat_wxyz: np.ndarray,
+                      dt_s: float) -> np.ndarray:
+    """Phase-free description of a motion (T frames): see the module docstring."""
+    q, root = np.asarray(joint_pos, np.float64), np.asarray(root_pos_w, np.float64)
+    yaw = np.unwrap(yaw_of(root_quat_wxyz))
+    duration_s = max(len(q) - 1, 1) * dt_s
+    vel = to_heading_frame(root[-1, :2] - root[0, :2], float(yaw[0])) / duration_s
+    yaw_rate = (yaw[-1] - yaw[0]) / duration_s
+    return np.concatenate([vel, [yaw_rate, np.std(root[:, 2])], q.mean(axis=0), q.std(axis=0)])
+
+
+def clip_descriptors(clips: list, steps: int, dt_s: float) -> np.ndarray:
+    """(C, D) descriptors of every clip over its first ``steps`` control steps (or all of it)."""
+    out = []
+    for clip in clips:
+        stride = max(1, int(round(dt_s * float(clip.fps))))  # clip frames per control step
+        sl = slice(0, min(len(clip.joint_pos), steps * stride + 1), stride)
+        out.append(motion_descriptor(clip.joint_pos[sl], clip.root_pos_w[sl], clip.root_quat_wxyz[sl],
+                                     stride / float(clip.fps)))
+    return np.stack(out)
+
+
+def retrieve(descriptor: np.ndarray, library: np.ndarray) -> int:
+    """Index of the library descriptor nearest to ``descriptor``."""
+    return int(np.argmin(np.linalg.norm(library - descriptor[None, :], axis=1)))
+
+
+def root_relative_quality(trace: Trace, world: int) -> float:
+    """Motion quality of one world against its start clip, with pelvis-relative keypoints."""
+    kp = trace.keypoint_pos_w[world] - trace.base_pos_w[world][:, None, :]
+    kp_ref = trace.ref_keypoint_pos_w[world] - trace.ref_root_pos_w[world][:, None, :]
+    return M.compute_motion_quality(kp, kp_ref, trace.joint_pos[world], trace.ref_joint_pos[world])
+
+
+def episode_ids(cfg: GeneralizationCfg, commands: tuple[tuple[str, str, str], ...] | None = None) -> list[str]:
+    """Planned episode ids, seed-major."""
+    table = commands or cfg.commands
+    return [f"gen:{text}#s{seed}" for seed in range(cfg.seeds) for _, _, text in table]
+
+
+def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, seed: int,
+                       randomization: RandomizationCfg, where: str, threads: int = 0,
+                       commands: tuple[tuple[str, str, str], ...] | None = None) -> list[dict[str, object]]:
+    """Run every (command, seed) episode; return the rows."""
+    table = commands or cfg.commands
+    if not table:
+        raise LwbcError(f"{where}: [generalization] needs commands (in the suite or --commands FILE)")
+    names = [c.name for c in clips]
+    for _, clip, text in table:
+        if clip not in names:
+            raise LwbcError(f"{where}: expected clip {clip!r} of command {text!r} is not in the motion library; "
+                            f"clips: {', '.join(names[:30])}")
+    adapter = StudentAdapter(policy)
+    plan = [(s, cat, names.index(clip), text) for s in range(cfg.seeds) for cat, clip, text in table]
+    task = make_free_task(clips, np.array([p[2] for p in plan]), seed, randomization, threads)
+    try:
+        steps = steps_for(cfg.length_s, task.dt_s)
+        emb = adapter.encode([p[3] for p in plan])
+        trace = rollout(task, adapter.text_controller(lambda t: emb), steps)
+    finally:
+        task.close()
+    library = clip_descriptors(clips, steps, trace.dt_s)
+    survived = first_fall_steps(trace.fallen)
+    rows: list[dict[str, object]] = []
+    for w, (s, category, clip_index, text) in enumerate(plan):
+        desc = motion_descriptor(trace.joint_pos[w], trace.base_pos_w[w], trace.base_quat_wxyz[w], trace.dt_s)
+        fell = bool(trace.fallen[w].any())
+        values = {"motion_quality": root_relative_quality(trace, w),
+                  "retrieval_accuracy": float(retrieve(desc, library) == clip_index),
+                  "success": M.compute_success(fell)}
+        rows += experiment_rows(f"gen:{text}#s{s}", text, names[clip_index], str(clips[clip_index].difficulty), s,
+                               text, int(survived[w]), fell, category, values)
+    return rows
+
+
+__all__ = ["METRICS", "TABLE_FORMAT", "parse_command_table", "motion_descriptor", "clip_descriptors", "retrieve",
+           "root_relative_quality", "episode_ids", "run_generalization"]
