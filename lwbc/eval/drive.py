@@ -67,8 +67,9 @@ class Trace:
         return (np.arange(self.steps) + 1) * self.dt_s
 
 
-class _FreeTask(TrackingTask):
-    """The tracking task without automatic resets (explicit resets only)."""
+class ExplicitResetTask(TrackingTask):
+    """The tracking task without automatic resets: a finished world stays as it is until an
+    explicit ``reset(ids, clip=..., time_s=...)`` (evaluation episodes end where they end)."""
 
     def __init__(self, cfg: TaskCfg, clips: list) -> None:
         self._auto = True
@@ -90,7 +91,7 @@ def make_free_task(clips: list, clip_index: np.ndarray, seed: int, randomization
         raise LwbcError("an experiment batch needs at least one world")
     cfg = TaskCfg(num_envs=n, seed=seed, threads=threads, randomization=randomization, episode_length_s=1e9,
                   curriculum=False, max_keypoint_err_m=math.inf, max_keypoint_height_err_m=math.inf)
-    task = _FreeTask(cfg, clips)
+    task = ExplicitResetTask(cfg, clips)
     task.reset(np.arange(n), clip=np.asarray(clip_index, np.int64), time_s=np.zeros(n))
     return task
 

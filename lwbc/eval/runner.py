@@ -41,6 +41,7 @@ import pandas as pd
 from lwbc.errors import LwbcError
 from lwbc.eval import metrics as M
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
+from lwbc.eval.drive import ExplicitResetTask
 from lwbc.eval.policies import EvalPolicy
 from lwbc.eval.rollout import is_fallen
 from lwbc.eval.suite import SuiteCfg
@@ -74,21 +75,6 @@ class Episode:
     """Text command for students (a clip's first caption; '' when the clip has none)."""
     steps: int
     """Planned length in control steps."""
-
-
-class _EpisodeTask(TrackingTask):
-    """The tracking task with automatic resets switched off after construction."""
-
-    def __init__(self, cfg: TaskCfg, clips: list) -> None:
-        self._auto_reset = True
-        super().__init__(cfg, clips)
-        self._auto_reset = False
-
-    def reset(self, world_ids: np.ndarray, clip: np.ndarray | None = None, time_s: np.ndarray | None = None) -> None:
-        """Explicit resets only: the step's reset of finished worlds is skipped."""
-        if clip is None and time_s is None and not self._auto_reset:
-            return
-        super().reset(world_ids, clip, time_s)
 
 
 def make_suite_randomization(suite: SuiteCfg) -> RandomizationCfg:
@@ -256,7 +242,7 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
                   episode_length_s=1e9, curriculum=False,
                   max_keypoint_err_m=math.inf if reference_free else TaskCfg.max_keypoint_err_m,
                   max_keypoint_height_err_m=math.inf if reference_free else TaskCfg.max_keypoint_height_err_m)
-    task = _EpisodeTask(cfg, clips)
+    task = ExplicitResetTask(cfg, clips)
     recorder: EpisodeRecorder | None = None
     try:
         task.reset(np.arange(n), clip=np.array([e.clip_index for e in batch]), time_s=np.zeros(n))

@@ -52,7 +52,7 @@ class BatchedSim:
         self.substeps = cfg.g1.substeps
         self.physics_dt_s = float(base.opt.timestep)
         self.dt_s = self.physics_dt_s * self.substeps
-        self.num_actions = nu = base.nu
+        self.num_actions = base.nu
         self._nq, self._nv = base.nq, base.nv
         home = base.key("home")
         self.home_qpos = base.key_qpos[home.id].copy()

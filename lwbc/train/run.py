@@ -53,6 +53,17 @@ def resolve_motions(motions: str) -> tuple[list, str]:
     return list(library.clips), str(path)
 
 
+def emit_result(result: dict, as_json: bool) -> int:
+    """Print a train command's result: one JSON line with ``--json``, indented JSON otherwise."""
+    if as_json:
+        from lwbc.cli import print_json
+
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
 def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: Path) -> tuple[list[dict], Path]:
     """Shared driver of the train commands: refuse to overwrite a run, resume one on request,
     train to ``iterations`` in total, export the inference checkpoint, release the simulator.
@@ -90,10 +101,4 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
               "keypoint_tracking": last.get("Reward/keypoint_tracking"),
               "steps_per_s": last.get("steps_per_s")}
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    else:
-        print(json.dumps(result, indent=2))
-    return 0
+    return emit_result(result, as_json)

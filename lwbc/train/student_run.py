@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +31,7 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
     """
     from lwbc.text.encoders import make_text_encoder
-    from lwbc.train.run import resolve_motions, train_with_resume
+    from lwbc.train.run import emit_result, resolve_motions, train_with_resume
     from lwbc.train.student import StudentTrainer, make_student_train_cfg
 
     if arch not in STUDENT_ARCHS:
@@ -58,10 +56,4 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
               "text_encoder": text_encoder.id, "relative_tracking": relative_tracking,
               "loss": last.get("loss"), "kl": last.get("kl"), "action_err_rad": last.get("action_err_rad"),
               "steps_per_s": last.get("steps_per_s")}
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    else:
-        print(json.dumps(result, indent=2))
-    return 0
+    return emit_result(result, as_json)

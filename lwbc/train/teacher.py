@@ -187,7 +187,6 @@ class TeacherTrainer:
         while self.iteration < iterations:
             t0 = time.time()
             logs: dict[str, list[float]] = {}
-            ep_len: list[float] = []
             with torch.inference_mode():
                 for _ in range(self.cfg.num_steps_per_env):
                     actions = alg.act(obs)

@@ -5,7 +5,6 @@ from dataclasses import replace
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from lwbc.analysis.replay import read_rollout
 from lwbc.eval.cli import run_eval
