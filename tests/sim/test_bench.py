@@ -12,7 +12,7 @@ from lwbc.sim.bench import bench_env
 
 
 def test_bench_env_json_has_the_documented_keys(capsys) -> None:
-    """The lead reads ratio and 2-thread scaling off one JSON object on the last stdout line."""
+    """Users read the ratio and 2-thread scaling off one JSON object on the last stdout line."""
     assert main(["bench", "env", "--envs", "4", "--seconds", "0.2", "--threads", "2", "--json"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("env_steps_per_s", "physics_steps_per_s", "ratio", "threads", "envs",
