@@ -104,6 +104,9 @@ def cfg_to_json(cfg: TeacherTrainCfg) -> dict:
 class TeacherTrainer:
     """Builds the task, the rsl-rl runner and drives training with checkpoints."""
 
+    keep_states = 3
+    """Training states kept on disk (each ~9 MB); older ones are deleted after a save."""
+
     def __init__(self, cfg: TeacherTrainCfg, clips: list, out_dir: str | Path, motions_id: str) -> None:
         self.cfg = cfg
         self.out_dir = Path(out_dir)
@@ -144,6 +147,8 @@ class TeacherTrainer:
         torch.save(state, tmp)
         os.replace(tmp, path)
         (self.out_dir / "checkpoints" / "latest.txt").write_text(path.name + "\n")
+        for old in sorted(path.parent.glob("train_*.pt"))[:-self.keep_states]:
+            old.unlink()
         return path
 
     def load(self, path: str | Path) -> None:

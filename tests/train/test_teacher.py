@@ -60,3 +60,13 @@ def test_exported_teacher_checkpoint_reproduces_the_actor(tiny_clips, tmp_path) 
         got = module(obs["policy"][:, :175], obs["policy"][:, 175:])
     assert meta["kind"] == "teacher" and torch.allclose(got, expected, atol=1e-6)
     trainer.close()
+
+
+def test_only_the_newest_training_states_are_kept(tiny_clips, tmp_path) -> None:
+    """A long run does not fill the disk: older training states are pruned after each save."""
+    trainer = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "run", "tiny")
+    trainer.keep_states = 2
+    trainer.train(8, progress=False)  # saves at 2, 4, 6, 8
+    trainer.close()
+    names = sorted(p.name for p in (tmp_path / "run" / "checkpoints").glob("train_*.pt"))
+    assert names == ["train_000006.pt", "train_000008.pt"]
