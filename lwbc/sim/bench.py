@@ -52,18 +52,24 @@ class Runner:
 
 
 class StateRecorder:
-    """The (state, control) pairs the full control step started from, kept so that the raw
-    physics measurement steps exactly the same physical situations (standing, falling, lying
-    robots cost different solver work), not a copy that drifts elsewhere."""
+    """A sample of the (state, control) pairs the full control step started from, kept so that
+    the raw physics measurement steps the same physical situations (standing, falling, lying
+    robots cost different solver work), not a copy that drifts elsewhere. Only every
+    ``stride``-th step is copied, so the recording barely weighs on the measured control step."""
 
-    def __init__(self, capacity: int = 256) -> None:
+    def __init__(self, capacity: int = 64, stride: int = 8) -> None:
         self.capacity = capacity
+        self.stride = stride
         self.states: list[np.ndarray] = []
         self.controls: list[np.ndarray] = []
         self._next = 0
+        self._calls = 0
 
     def record(self, state: np.ndarray, control: np.ndarray) -> None:
-        """Keep a copy (a ring buffer of ``capacity`` entries)."""
+        """Keep a copy of every ``stride``-th call (a ring buffer of ``capacity`` entries)."""
+        self._calls += 1
+        if (self._calls - 1) % self.stride:
+            return
         if len(self.states) < self.capacity:
             self.states.append(state.copy())
             self.controls.append(control.copy())
