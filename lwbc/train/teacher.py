@@ -101,6 +101,12 @@ def cfg_to_json(cfg: TeacherTrainCfg) -> dict:
     return json.loads(json.dumps(d, default=list))
 
 
+def _learning_config(config: dict) -> dict:
+    """The configuration minus what may change on resume without changing the learning:
+    the total number of iterations (a run can be extended) and the checkpoint interval."""
+    return {k: v for k, v in config.items() if k not in ("iterations", "save_interval")}
+
+
 class TeacherTrainer:
     """Builds the task, the rsl-rl runner and drives training with checkpoints."""
 
@@ -161,7 +167,7 @@ class TeacherTrainer:
         if state.get("format") != "lwbc-teacher-train" or state.get("version") != TRAIN_STATE_VERSION:
             raise LwbcError(f"{path}: training state version {state.get('version')!r}, "
                             f"this lwbc reads version {TRAIN_STATE_VERSION}")
-        if json.loads(state["config_json"]) != cfg_to_json(self.cfg):
+        if _learning_config(json.loads(state["config_json"])) != _learning_config(cfg_to_json(self.cfg)):
             raise LwbcError(f"{path}: was written with a different configuration; resume with the same options")
         self.runner.alg.load(state["alg"], None, strict=True)
         self.runner.alg.learning_rate = float(state["learning_rate"])

@@ -70,3 +70,16 @@ def test_only_the_newest_training_states_are_kept(tiny_clips, tmp_path) -> None:
     trainer.close()
     names = sorted(p.name for p in (tmp_path / "run" / "checkpoints").glob("train_*.pt"))
     assert names == ["train_000006.pt", "train_000008.pt"]
+
+
+def test_a_run_can_be_extended_on_resume(tiny_clips, tmp_path) -> None:
+    """Resuming with a larger total iteration count (or another checkpoint interval) is allowed."""
+    a = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "run", "tiny")
+    a.train(2, progress=False)
+    a.close()
+    longer = make_teacher_train_cfg(num_envs=4, seed=0, randomize=True, num_steps_per_env=8, save_interval=5,
+                                    num_mini_batches=2, num_learning_epochs=1, iterations=50)
+    b = TeacherTrainer(longer, tiny_clips, tmp_path / "run", "tiny")
+    b.load(b.latest_checkpoint())
+    assert b.iteration == 2
+    b.close()
