@@ -82,6 +82,12 @@ def _replay(args: argparse.Namespace) -> int:
                       fps=args.fps, max_frames=args.max_frames, as_json=args.json)
 
 
+def _training_report(args: argparse.Namespace) -> int:
+    from lwbc.analysis.training_pages import run_training_report
+
+    return run_training_report(args.kind, args.run, args.eval_dir, args.out, shipped=args.shipped, as_json=args.json)
+
+
 def _report(args: argparse.Namespace) -> int:
     from lwbc.analysis.report_cli import run_report
 
@@ -113,9 +119,13 @@ def _train_student(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from lwbc.train.run import run_train_teacher
 
+    overrides = {name: value for name, value in (("entropy_coef", args.entropy_coef),
+                                                 ("num_learning_epochs", args.learning_epochs),
+                                                 ("num_mini_batches", args.mini_batches)) if value is not None}
     return run_train_teacher(motions=args.motions, out=args.out, iterations=args.iterations, resume=args.resume,
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
-                             no_randomization=args.no_randomization, as_json=args.json)
+                             no_randomization=args.no_randomization, as_json=args.json,
+                             init_from=args.init_from, ppo_overrides=overrides)
 
 
 def _motion_build(args: argparse.Namespace) -> int:
@@ -198,6 +208,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_replay)
 
+    p = sub.add_parser("training-report", help="write reports/teacher or reports/students from saved runs "
+                       "and an `lwbc eval tracking` result folder")
+    p.add_argument("kind", choices=("teacher", "students"))
+    p.add_argument("--run", action="append", required=True,
+                   help="run folder (teacher), or NAME=DIR per student (repeatable)")
+    p.add_argument("--eval", required=True, dest="eval_dir", help="`lwbc eval tracking` result folder")
+    p.add_argument("--out", required=True, help="report folder (e.g. reports/teacher)")
+    p.add_argument("--shipped", help="where the checkpoint ships, to name on the page")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_training_report)
     p = sub.add_parser("report", help="rebuild report.md and figures of an `lwbc eval` result folder")
     p.add_argument("dir", help="result folder written by lwbc eval")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -229,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="random seed")
     t.add_argument("--save-interval", type=int, default=25, help="iterations between checkpoints")
     t.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
+    t.add_argument("--init-from", help="start this run from another run's training state (its folder or a train_*.pt): "
+                   "networks, optimiser, iteration count and history carry over; PPO settings may differ")
+    t.add_argument("--entropy-coef", type=float, help="PPO entropy bonus (default 0.005)")
+    t.add_argument("--learning-epochs", type=int, help="PPO epochs per iteration (default 5)")
+    t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 4)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(handler=_train)
     st = tsub.add_parser("student", help="DAgger distillation of a teacher into a text-conditioned CVAE / MLP student")

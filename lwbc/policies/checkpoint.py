@@ -42,7 +42,7 @@ if TYPE_CHECKING:
 
 FORMAT_VERSION = 1
 KINDS: tuple[str, ...] = ("teacher", "cvae", "mlp")
-SHIPPED_DIR = Path(lwbc.__file__).resolve().parent / "assets" / "checkpoints"
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "checkpoints"
 META_KEY = "lwbc_meta_json"
 DEFAULT_ACTION_SCALE = 0.25
 """Raw-action-to-radian scale; a quarter radian per unit keeps an untrained policy near home."""

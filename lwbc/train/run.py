@@ -64,12 +64,14 @@ def emit_result(result: dict, as_json: bool) -> int:
     return 0
 
 
-def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: Path) -> tuple[list[dict], Path]:
+def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: Path,
+                      init_from: str | None = None) -> tuple[list[dict], Path]:
     """Shared driver of the train commands: refuse to overwrite a run, resume one on request,
     train to ``iterations`` in total, export the inference checkpoint, release the simulator.
 
     ``trainer`` is a teacher or student trainer (``latest_checkpoint``, ``load``, ``train``,
-    ``export_policy``, ``close``, ``iteration``, ``out_dir``)."""
+    ``export_policy``, ``close``, ``iteration``, ``out_dir``). ``init_from`` warm-starts a new
+    run from another run's training state (``trainer.warm_start``); a resumed run ignores it."""
     try:
         latest = trainer.latest_checkpoint()
         if resume and latest is not None:
@@ -78,6 +80,17 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
         elif latest is not None and not resume:
             raise LwbcError(f"{trainer.out_dir} already holds a run (latest {latest.name}); "
                             "pass --resume or a new --out")
+        elif init_from is not None:
+            source = Path(init_from)
+            if source.is_dir():
+                marker = source / "checkpoints" / "latest.txt"
+                if not marker.is_file():
+                    raise LwbcError(f"--init-from {source}: no training state in it (no checkpoints/latest.txt)")
+                source = marker.parent / marker.read_text().strip()
+            if not source.is_file():
+                raise LwbcError(f"--init-from {source}: no such training state")
+            trainer.warm_start(source)
+            print(f"warm-started from {source} at iteration {trainer.iteration}", file=sys.stderr)
         history = trainer.train(iterations)
         return history, trainer.export_policy(checkpoint_path)
     finally:
@@ -85,18 +98,25 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
 
 
 def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int, seed: int,
-                      save_interval: int, no_randomization: bool = False, as_json: bool = False) -> int:
-    """Train (or continue training) the PPO teacher; returns the process exit status."""
+                      save_interval: int, no_randomization: bool = False, as_json: bool = False,
+                      init_from: str | None = None, ppo_overrides: dict | None = None) -> int:
+    """Train (or continue training) the PPO teacher; returns the process exit status.
+
+    ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
+    num_mini_batches), typically together with ``init_from``."""
     from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
 
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
+    for name, value in (ppo_overrides or {}).items():
+        if value < (0 if name == "entropy_coef" else 1):
+            raise LwbcError(f"{name} must be {'>= 0' if name == 'entropy_coef' else 'at least 1'}, got {value}")
     clips, motions_id = resolve_motions(motions)
     cfg = make_teacher_train_cfg(num_envs=num_envs, seed=seed, randomize=not no_randomization,
-                                 save_interval=save_interval, iterations=iterations)
+                                 save_interval=save_interval, iterations=iterations, **(ppo_overrides or {}))
     out_dir = Path(out)
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
-    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt")
+    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt", init_from=init_from)
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
               "keypoint_tracking": last.get("Reward/keypoint_tracking"),

@@ -128,6 +128,8 @@ class TeacherTrainer:
             self.runner = OnPolicyRunner(self.env, runner_cfg(cfg), log_dir=str(self.out_dir / "tb"), device="cpu")
         self.iteration = 0
         self.history: list[dict] = []
+        self.parents: list[dict] = []
+        """Runs this one was warm-started from (checkpoint, iteration, configuration), oldest first."""
 
     # -- checkpoints -------------------------------------------------------------------------
     def checkpoint_path(self, iteration: int) -> Path:
@@ -145,7 +147,7 @@ class TeacherTrainer:
             "task_arrays": {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()},
             "task_json": task_json, "obs": self.env._obs.clone(),
             "config_json": json.dumps(cfg_to_json(self.cfg)), "motions": self.motions_id,
-            "history_json": json.dumps(self.history),
+            "history_json": json.dumps(self.history), "parents_json": json.dumps(self.parents),
         }
         path = self.checkpoint_path(self.iteration)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -157,9 +159,8 @@ class TeacherTrainer:
             old.unlink()
         return path
 
-    def load(self, path: str | Path) -> None:
-        """Restore a training state written by :meth:`save` (same configuration)."""
-        path = Path(path)
+    @staticmethod
+    def _read_state(path: Path) -> dict:
         try:
             state = torch.load(path, weights_only=True)
         except Exception as error:
@@ -167,15 +168,45 @@ class TeacherTrainer:
         if state.get("format") != "lwbc-teacher-train" or state.get("version") != TRAIN_STATE_VERSION:
             raise LwbcError(f"{path}: training state version {state.get('version')!r}, "
                             f"this lwbc reads version {TRAIN_STATE_VERSION}")
+        return state
+
+    def load(self, path: str | Path) -> None:
+        """Restore a training state written by :meth:`save` (same configuration)."""
+        path = Path(path)
+        state = self._read_state(path)
         if _learning_config(json.loads(state["config_json"])) != _learning_config(cfg_to_json(self.cfg)):
             raise LwbcError(f"{path}: was written with a different configuration; resume with the same options")
+        self._restore(state, task=True)
+        self.parents = json.loads(state.get("parents_json", "[]"))
+
+    def warm_start(self, path: str | Path) -> None:
+        """Continue another run's training state under this run's (different) PPO settings.
+
+        Networks, observation normalisers, optimiser and learning rate, iteration count and
+        history carry over, and so do the simulator and curriculum when the task configuration is
+        the same; the parent's checkpoint, iteration and configuration are recorded in
+        ``parents`` (saved with every state and exported with the policy).
+        """
+        path = Path(path)
+        state = self._read_state(path)
+        parent_cfg = json.loads(state["config_json"])
+        if parent_cfg["hidden_dims"] != list(self.cfg.hidden_dims):
+            raise LwbcError(f"{path}: network {parent_cfg['hidden_dims']} differs from this run's "
+                            f"{list(self.cfg.hidden_dims)}; a warm start keeps the network")
+        same_task = parent_cfg["task"] == cfg_to_json(self.cfg)["task"]
+        self._restore(state, task=same_task)
+        self.parents = [*json.loads(state.get("parents_json", "[]")),
+                        {"checkpoint": str(path), "iteration": int(state["iteration"]), "config": parent_cfg}]
+
+    def _restore(self, state: dict, task: bool) -> None:
         self.runner.alg.load(state["alg"], None, strict=True)
         self.runner.alg.learning_rate = float(state["learning_rate"])
         for group in self.runner.alg.optimizer.param_groups:
             group["lr"] = self.runner.alg.learning_rate
         torch.set_rng_state(state["torch_rng"])
-        self.task.set_state({k: v.numpy() for k, v in state["task_arrays"].items()}, state["task_json"])
-        self.env._obs = state["obs"]
+        if task:
+            self.task.set_state({k: v.numpy() for k, v in state["task_arrays"].items()}, state["task_json"])
+            self.env._obs = state["obs"]
         self.iteration = int(state["iteration"])
         self.history = json.loads(state["history_json"])
 
@@ -248,6 +279,7 @@ class TeacherTrainer:
         state = {k: v for k, v in self.runner.alg.actor.state_dict().items() if not k.startswith("distribution")}
         actor.load_state_dict(state, strict=True)
         train_config = {**cfg_to_json(self.cfg), "iteration": self.iteration, "motions": self.motions_id,
+                        "warm_started_from": self.parents,
                         "action_parameterisation": "reference_joint_pos + action_scale * raw"}
         meta = make_meta("teacher", arch.to_dict(), make_contract(action_scale=self.cfg.task.action_scale_rad),
                          train_config=train_config)

@@ -24,7 +24,7 @@ def test_curve_from_a_saved_run(tiny_clips, tmp_path) -> None:
 
 def test_missing_run_is_one_clear_error(tmp_path) -> None:
     """A folder without a run names what is missing."""
-    with pytest.raises(LwbcError, match="no teacher run"):
+    with pytest.raises(LwbcError, match="no training run"):
         read_training_history(tmp_path)
 
 

@@ -83,3 +83,35 @@ def test_a_run_can_be_extended_on_resume(tiny_clips, tmp_path) -> None:
     b.load(b.latest_checkpoint())
     assert b.iteration == 2
     b.close()
+
+
+def test_a_warm_start_carries_weights_and_history_under_new_ppo_settings(tiny_clips, tmp_path) -> None:
+    """--init-from: a new run continues the parent's networks, iteration count and curve with other
+    PPO settings, records its parent, and refuses a parent with another network."""
+    import pytest
+
+    from lwbc.errors import LwbcError
+
+    parent = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "parent", "tiny")
+    parent.train(2, progress=False)
+    weights = {k: v.clone() for k, v in parent.runner.alg.actor.state_dict().items()}
+    parent.close()
+    changed = make_teacher_train_cfg(num_envs=4, seed=0, randomize=True, num_steps_per_env=8, save_interval=2,
+                                     num_mini_batches=1, num_learning_epochs=2, entropy_coef=0.0)
+    child = TeacherTrainer(changed, tiny_clips, tmp_path / "child", "tiny")
+    child.warm_start(parent.latest_checkpoint())
+    assert child.iteration == 2 and len(child.history) == 2
+    for key, value in child.runner.alg.actor.state_dict().items():
+        assert torch.equal(value, weights[key]), key
+    assert child.parents[-1]["iteration"] == 2 and child.parents[-1]["config"]["entropy_coef"] == 0.005
+    child.train(3, progress=False)
+    child.close()
+    resumed = TeacherTrainer(changed, tiny_clips, tmp_path / "child", "tiny")
+    resumed.load(resumed.latest_checkpoint())
+    assert resumed.parents and resumed.iteration == 3
+    resumed.close()
+    other = TeacherTrainer(make_teacher_train_cfg(num_envs=4, seed=0, num_steps_per_env=8, hidden_dims=(32, 32)),
+                           tiny_clips, tmp_path / "other", "tiny")
+    with pytest.raises(LwbcError, match="network"):
+        other.warm_start(parent.latest_checkpoint())
+    other.close()

@@ -1,0 +1,198 @@
+"""``lwbc training-report teacher|students``: the markdown pages of ``reports/teacher/`` and
+``reports/students/``, written from a run folder's training state and an ``lwbc eval tracking``
+result folder (nothing is re-run)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+from lwbc.analysis.training_report import (
+    comparison_table, compute_time_s, per_clip_success, plot_learning_curve, plot_student_curves, read_run,
+    read_summary, tracking_table, window_means,
+)
+from lwbc.errors import LwbcError
+
+PPO_KEYS = ("learning_rate", "num_learning_epochs", "num_mini_batches", "entropy_coef", "lambda_sym",
+            "init_noise_std", "num_steps_per_env")
+TEACHER_TARGETS = "success >= 95 % on easy clips and >= 80 % on hard clips, mean motion quality >= 0.85"
+
+
+def _stages(run: dict[str, Any]) -> list[dict[str, Any]]:
+    """Consecutive training stages (a warm start begins a new one) with their settings and cost."""
+    bounds = [0] + [int(p["iteration"]) for p in run["parents"]] + [run["iteration"]]
+    configs = [p["config"] for p in run["parents"]] + [run["config"]]
+    stages = []
+    for (lo, hi), config in zip(zip(bounds[:-1], bounds[1:]), configs):
+        rows = [h for h in run["history"] if lo < h["iteration"] <= hi]
+        steps = (hi - lo) * config["num_steps_per_env"] * config["task"]["num_envs"]
+        stages.append({"iterations": (lo, hi), "env_steps": steps, "compute_h": compute_time_s(rows) / 3600,
+                       "settings": {k: config.get(k) for k in PPO_KEYS}})
+    return stages
+
+
+def write_teacher_report(run_dir: str | Path, eval_dir: str | Path, out_dir: str | Path,
+                         policy: str | None = None, shipped: str | None = None) -> Path:
+    """``reports/teacher/README.md`` with the learning curve, configuration and tracking tables
+    (``policy``: the evaluated policy's name, by default the first that is not a ``test:`` one)."""
+    run, summary = read_run(run_dir), read_summary(eval_dir)
+    if policy is None:
+        candidates = [p for p in summary["aggregates"] if not p.startswith("test:")]
+        if not candidates:
+            raise LwbcError(f"{eval_dir}: the evaluation holds only test policies")
+        policy = candidates[0]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stages = _stages(run)
+    plot_learning_curve(run["history"], out / "learning_curve.png",
+                        marks=tuple(s["iterations"][0] for s in stages[1:]))
+    (out / "config.json").write_text(json.dumps({"config": run["config"], "warm_started_from": run["parents"]},
+                                                indent=2) + "\n")
+    total_steps = sum(s["env_steps"] for s in stages)
+    total_h = sum(s["compute_h"] for s in stages)
+    config = run["config"]
+    lines = ["# Teacher: PPO motion tracking on the built-in library", ""]
+    if shipped:
+        lines += [f"Shipped as `{shipped}` (`--policy teacher` anywhere a checkpoint is asked for).", ""]
+    lines += [f"- training: {run['iteration']} PPO iterations, {total_steps:,} environment steps, "
+              f"{total_h:.2f} h on 2 CPU cores (sum of the iterations' collect and update times), "
+              f"{config['task']['num_envs']} worlds, seed {config['task']['seed']}, the paper's randomisation "
+              "and pushes on",
+              f"- run folder: `{Path(run_dir).as_posix()}` (newest training state; `--resume` continues it exactly)",
+              "- configuration: [config.json](config.json); learning curve: [learning_curve.png](learning_curve.png)",
+              "", "Stages (a dashed line in the curve marks where the PPO settings changed, started with "
+              "`lwbc train teacher --init-from PREVIOUS_RUN ...`):", "",
+              "| iterations | env steps | compute (h) | " + " | ".join(PPO_KEYS) + " |",
+              "|---" * (3 + len(PPO_KEYS)) + "|"]
+    for s in stages:
+        lo, hi = s["iterations"]
+        lines.append(f"| {lo}-{hi} | {s['env_steps']:,} | {s['compute_h']:.2f} | "
+                     + " | ".join(str(s["settings"][k]) for k in PPO_KEYS) + " |")
+    lines += ["", "![learning curve](learning_curve.png)", "",
+              "Per-iteration means, first 50 iterations -> last 50 iterations:", "",
+              "| quantity | first 50 | last 50 |", "|---|---|---|"]
+    labels = {"Reward/keypoint_tracking": "keypoint tracking reward per step",
+              "Reward/joint_tracking": "joint tracking reward per step",
+              "Reward/termination": "terminations per world-step",
+              "Episode/length_s": "finished-episode length (s)",
+              "Loss/entropy": "policy entropy", "Curriculum/level": "curriculum level (share of hard clips)"}
+    for key, first, last in window_means(run["history"], list(labels)):
+        lines.append(f"| {labels[key]} | {first:.4g} | {last:.4g} |")
+    lines += _tracking_sections(summary, [policy], baseline="test:reference")
+    lines += ["", f"Targets (issue): {TEACHER_TARGETS}."]
+    copy_eval_summary(eval_dir, out)
+    page = out / "README.md"
+    page.write_text("\n".join(lines) + "\n")
+    return page
+
+
+def _tracking_intro(summary: dict) -> list[str]:
+    suite = summary["suite"]["config"]
+    pert = suite["perturbations"]
+    conditions = ("the paper's randomisation" if pert["randomization"] and pert["randomization_scale"] == 1.0
+                  else f"randomisation x{pert['randomization_scale']}" if pert["randomization"] else "no randomisation")
+    conditions += " and pushes" if pert["pushes"] else ", no pushes"
+    seeds = summary.get("seeds", {})
+    lines = ["", "## Tracking evaluation", "",
+             f"`lwbc eval {suite['name']}`: every clip from its first frame to its end under {conditions}, "
+             f"{seeds.get('seeds', '?')} seeds per clip (base seed {seeds.get('base_seed', '?')}); mean [95 % "
+             "bootstrap CI] over episodes. Success: the clip completed without a fall or lost tracking. The "
+             "evaluation's files are beside this page (summary.json, metrics.csv).", ""]
+    return lines
+
+
+def _tracking_sections(summary: dict, policies: list[str], baseline: str | None = None) -> list[str]:
+    lines = _tracking_intro(summary)
+    for policy in policies:
+        lines += [f"**{policy}**", "", tracking_table(summary, policy)]
+    if baseline and baseline in summary["aggregates"]:
+        lines += ["Baseline in the same run: the reference joint angles played as PD targets, no policy "
+                  f"(`{baseline}`):", "", tracking_table(summary, baseline)]
+    shown = policies + ([baseline] if baseline and baseline in summary["aggregates"] else [])
+    lines += ["Per clip:", "", per_clip_success(summary, shown)]
+    return lines
+
+
+def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out_dir: str | Path,
+                          teacher: str = "teacher") -> Path:
+    """``reports/students/README.md``: DAgger curves of each student and teacher vs students tracking."""
+    summary = read_summary(eval_dir)
+    loaded = {name: read_run(path) for name, path in runs.items()}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plot_student_curves({name: run["history"] for name, run in loaded.items()}, out / "loss_curves.png")
+    (out / "config.json").write_text(json.dumps({name: run["config"] for name, run in loaded.items()}, indent=2)
+                                     + "\n")
+    lines = ["# Students: DAgger distillation of the teacher into text-conditioned CVAE and MLP policies", "",
+             "| student | iterations | env steps | compute (h) | preset | encoder | relative tracking | "
+             "final imitation loss | final RMS action error (rad) |", "|---" * 9 + "|"]
+    for name, run in loaded.items():
+        cfg, hist = run["config"], run["history"]
+        steps = run["iteration"] * cfg["steps_per_iteration"] * cfg["task"]["num_envs"]
+        last = hist[-20:]
+        mse = sum(h["action_mse"] for h in last) / len(last)
+        err = sum(h["action_err_rad"] for h in last) / len(last)
+        lines.append(f"| {name} | {run['iteration']} | {steps:,} | {compute_time_s(hist) / 3600:.2f} | "
+                     f"{cfg['preset']} | {runs_encoder(run)} | {cfg['relative_tracking']} | {mse:.4f} | {err:.4f} |")
+    lines += ["", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
+              "", "![DAgger curves](loss_curves.png)", ""]
+    policies = [p for p in [teacher, *runs] if p in summary["aggregates"]]
+    missing = [p for p in [teacher, *runs] if p not in summary["aggregates"]]
+    if missing:
+        raise LwbcError(f"{eval_dir}: the evaluation has no policy {', '.join(missing)}; "
+                        f"it has {', '.join(summary['aggregates'])}")
+    lines += _tracking_intro(summary)[2:]
+    lines += ["## Teacher vs students", ""]
+    for group in ("overall", "easy", "hard"):
+        lines += [f"{group} clips:", "", comparison_table(summary, policies, group)]
+    lines += ["Per clip:", "", per_clip_success(summary, policies)]
+    copy_eval_summary(eval_dir, out)
+    page = out / "README.md"
+    page.write_text("\n".join(lines) + "\n")
+    return page
+
+
+def runs_encoder(run: dict[str, Any]) -> str:
+    """The text encoder id a student run used (from its training state)."""
+    state_path = run["path"]
+    import torch
+
+    state = torch.load(state_path, weights_only=True)
+    return json.loads(state.get("encoder_json", "{}")).get("id", "unknown")
+
+
+def run_training_report(kind: str, runs: list[str], eval_dir: str, out: str, shipped: str | None = None,
+                        as_json: bool = False) -> int:
+    """CLI entry: ``teacher --run DIR`` or ``students --run NAME=DIR ...``, with ``--eval DIR --out DIR``."""
+    if kind == "teacher":
+        if len(runs) != 1:
+            raise LwbcError("training-report teacher takes exactly one --run DIR")
+        page = write_teacher_report(runs[0].split("=", 1)[-1], eval_dir, out, shipped=shipped)
+    elif kind == "students":
+        named = {}
+        for entry in runs:
+            if "=" not in entry:
+                raise LwbcError(f"--run {entry!r}: students need NAME=DIR (e.g. cvae=training/cvae)")
+            name, path = entry.split("=", 1)
+            named[name] = path
+        page = write_students_report(named, eval_dir, out)
+    else:
+        raise LwbcError(f"unknown report kind {kind!r}; valid: teacher, students")
+    figures = sorted(p.name for p in page.parent.glob("*.png"))
+    print(f"wrote {page}", file=sys.stderr if as_json else sys.stdout)
+    if as_json:
+        from lwbc.cli import print_json
+
+        print_json({"report": str(page), "figures": figures})
+    return 0
+
+
+def copy_eval_summary(eval_dir: str | Path, out_dir: str | Path) -> None:
+    """Keep the evaluation's small files (summary.json, metrics.csv) beside the report."""
+    for name in ("summary.json", "metrics.csv"):
+        src = Path(eval_dir) / name
+        if src.is_file():
+            shutil.copy2(src, Path(out_dir) / name)
