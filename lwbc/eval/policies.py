@@ -91,24 +91,19 @@ class TeacherEval(EvalPolicy):
     def __init__(self, policy: Policy, name: str, source: str, sha256: str | None) -> None:
         super().__init__(name, source, sha256)
         self.policy = policy
-        self._offset = np.asarray(policy.contract.action_offset_rad, np.float32).astype(np.float64)
-        self._scale = np.asarray(policy.contract.action_scale, np.float32).astype(np.float64)
+        if policy.contract.action_offset != "reference_joint_pos":
+            raise LwbcError(f"{source}: this teacher's actions are not residuals on the reference joint angles "
+                            f"(contract action_offset {policy.contract.action_offset!r}); the tracking task "
+                            "drives teachers exported by `lwbc train teacher`")
 
     def targets(self, task: TrackingTask) -> np.ndarray:
-        """Reference angles of the next step + the contract's scale x the teacher's raw output."""
+        """The teacher's absolute targets: reference angles of the next step + scale x its raw output."""
         obs = task.observation()
         split = self.policy.meta["arch"]["state_dim"]
-        module = getattr(self.policy, "module", None)
-        if module is not None:
-            import torch
-
-            with torch.inference_mode():
-                raw = module(torch.from_numpy(obs[:, :split]), torch.from_numpy(obs[:, split:])).numpy()
-        else:
-            # an ONNX graph outputs home + scale * raw: invert the affine map to recover raw
-            out = self.policy.act({"teacher_state": obs[:, :split], "reference": obs[:, split:]})
-            raw = (np.asarray(out, np.float64) - self._offset) / self._scale
-        return task.targets_from_action(np.asarray(raw, np.float64))
+        ref_next = task.ref.frame(task.clip, task.time_s + task.dt_s).joint_pos
+        out = self.policy.act({"teacher_state": obs[:, :split], "reference": obs[:, split:],
+                               "reference_joint_pos": ref_next})
+        return np.clip(np.asarray(out, np.float64), task.joint_lo, task.joint_hi)
 
 
 class StudentEval(EvalPolicy):

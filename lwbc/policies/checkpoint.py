@@ -16,7 +16,10 @@ everything needed to rebuild and drive the network without any training code:
 - ``train_config``: the training configuration dict (free-form JSON).
 
 Actions: every network outputs raw actions ``a``; the joint PD targets are
-``action_offset_rad + action_scale * a`` (:meth:`PolicyContract.to_targets`).
+``offset + action_scale * a`` (:meth:`PolicyContract.to_targets`), where the offset is
+``action_offset_rad`` (the home pose; students) or, when ``action_offset`` is
+``"reference_joint_pos"`` (the tracking teacher), the reference joint angles of the next control
+step, which the caller then passes as the ``reference_joint_pos`` input.
 """
 
 from __future__ import annotations
@@ -48,6 +51,10 @@ DEFAULT_ACTION_SCALE = 0.25
 """Raw-action-to-radian scale; a quarter radian per unit keeps an untrained policy near home."""
 
 
+ACTION_OFFSETS: tuple[str, ...] = ("home", "reference_joint_pos")
+"""What a contract's scaled raw action is added to."""
+
+
 @dataclass(frozen=True)
 class PolicyContract:
     """What a policy consumes and produces; identical for teacher and students of one robot."""
@@ -62,6 +69,9 @@ class PolicyContract:
     """Per-joint raw-action scale (rad per unit)."""
     control_rate_hz: float = 50.0
     """Policy rate."""
+    action_offset: str = "home"
+    """What the scaled raw action is added to: ``home`` (``action_offset_rad``) or
+    ``reference_joint_pos`` (the reference joint angles of the next step, an input of the policy)."""
     history_rate_hz: float = L.STUDENT_HISTORY_RATE_HZ
     """Rate at which the students' proprio history is sampled."""
     history_steps: int = L.STUDENT_HISTORY_STEPS
@@ -72,6 +82,8 @@ class PolicyContract:
         if len(self.action_offset_rad) != n or len(self.action_scale) != n:
             raise LwbcError(f"contract: action offset ({len(self.action_offset_rad)}) and scale "
                             f"({len(self.action_scale)}) must have one entry per joint ({n})")
+        if self.action_offset not in ACTION_OFFSETS:
+            raise LwbcError(choices_message("contract action_offset", self.action_offset, ACTION_OFFSETS))
         if "proprio" not in self.layouts:
             raise LwbcError(f"contract: layouts must include 'proprio'; got {', '.join(self.layouts)}")
         stride = self.control_rate_hz / self.history_rate_hz
@@ -96,9 +108,15 @@ class PolicyContract:
     def _affine(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.action_offset_rad, np.float32), np.asarray(self.action_scale, np.float32)
 
-    def to_targets(self, raw: np.ndarray) -> np.ndarray:
-        """Joint PD targets (rad) from raw network actions ``(..., num_joints)``."""
+    def to_targets(self, raw: np.ndarray, reference_joint_pos: np.ndarray | None = None) -> np.ndarray:
+        """Joint PD targets (rad) from raw network actions ``(..., num_joints)``; a
+        ``reference_joint_pos`` contract needs the reference angles of the next step."""
         offset, scale = self._affine
+        if self.action_offset == "reference_joint_pos":
+            if reference_joint_pos is None:
+                raise LwbcError("this policy's actions are residuals on the reference joint angles: "
+                                "pass reference_joint_pos (the reference angles of the next control step)")
+            offset = np.asarray(reference_joint_pos, np.float32)
         return offset + scale * np.asarray(raw, np.float32)
 
     def to_dict(self) -> dict[str, Any]:
@@ -117,8 +135,10 @@ class PolicyContract:
         return cls(**kw)
 
 
-def make_contract(num_dof: int = 27, action_scale: float = DEFAULT_ACTION_SCALE) -> PolicyContract:
-    """The G1 contract: canonical joints, the shared layouts, home-pose offset, uniform scale."""
+def make_contract(num_dof: int = 27, action_scale: float = DEFAULT_ACTION_SCALE,
+                  action_offset: str = "home") -> PolicyContract:
+    """The G1 contract: canonical joints, the shared layouts, uniform scale, and the action offset
+    (``home``: the home pose; ``reference_joint_pos``: the tracking teacher's reference angles)."""
     from lwbc.robot.g1 import home_joint_pos, make_g1_cfg
 
     g1 = make_g1_cfg(num_dof)
@@ -129,7 +149,8 @@ def make_contract(num_dof: int = 27, action_scale: float = DEFAULT_ACTION_SCALE)
                "privileged": L.PRIVILEGED_LAYOUT, "reference": L.REFERENCE_LAYOUT}
     return PolicyContract(joint_names=names, layouts=layouts,
                           action_offset_rad=tuple(float(x) for x in home_joint_pos(names)),
-                          action_scale=(float(action_scale),) * len(names), control_rate_hz=g1.control_hz)
+                          action_scale=(float(action_scale),) * len(names), control_rate_hz=g1.control_hz,
+                          action_offset=action_offset)
 
 
 C = TypeVar("C")

@@ -4,7 +4,9 @@ The exported graph computes joint PD targets directly (normaliser, network and t
 ``home + scale * raw`` inside), at the inference setting (CVAE: z = mu). Inputs and outputs,
 all float32 with a dynamic batch axis:
 
-- teacher: ``teacher_state`` (B, 175), ``reference`` (B, 141) -> ``joint_pos_target`` (B, 27)
+- teacher: ``teacher_state`` (B, 175), ``reference`` (B, 141) and, for a residual teacher
+  (contract ``action_offset`` = ``reference_joint_pos``), ``reference_joint_pos`` (B, 27), the
+  reference angles of the next control step -> ``joint_pos_target`` (B, 27)
 - students: ``history`` (B, 20, 90), ``text_emb`` (B, D), ``proprio`` (B, 90) ->
   ``joint_pos_target`` (B, 27), and for the CVAE also ``latent`` (B, 128) (mu)
 
@@ -53,6 +55,12 @@ class _TeacherGraph(_TargetsGraph):
         return self.offset + self.scale * self.net(teacher_state, reference)
 
 
+class _ResidualTeacherGraph(_TargetsGraph):
+    def forward(self, teacher_state: torch.Tensor, reference: torch.Tensor,
+                reference_joint_pos: torch.Tensor) -> torch.Tensor:
+        return reference_joint_pos + self.scale * self.net(teacher_state, reference)
+
+
 class _MlpGraph(_TargetsGraph):
     def forward(self, history: torch.Tensor, text_emb: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
         return self.offset + self.scale * self.net(history, text_emb, proprio)
@@ -68,10 +76,15 @@ class _CvaeGraph(_TargetsGraph):
 _GRAPHS: dict[str, type[_TargetsGraph]] = {"teacher": _TeacherGraph, "mlp": _MlpGraph, "cvae": _CvaeGraph}
 
 
+def _residual(meta: Mapping[str, Any]) -> bool:
+    return meta["kind"] == "teacher" and contract_of(meta).action_offset == "reference_joint_pos"
+
+
 def io_names(meta: Mapping[str, Any]) -> tuple[list[str], list[str]]:
     """(input names, output names) of the exported graph for a checkpoint kind."""
     if meta["kind"] == "teacher":
-        return ["teacher_state", "reference"], ["joint_pos_target"]
+        inputs = ["teacher_state", "reference"] + (["reference_joint_pos"] if _residual(meta) else [])
+        return inputs, ["joint_pos_target"]
     outputs = ["joint_pos_target", "latent"] if meta["kind"] == "cvae" else ["joint_pos_target"]
     return ["history", "text_emb", "proprio"], outputs
 
@@ -82,6 +95,8 @@ def example_inputs(meta: Mapping[str, Any], batch: int, seed: int = 0) -> dict[s
     arch = meta["arch"]
     if meta["kind"] == "teacher":
         shapes = {"teacher_state": (batch, arch["state_dim"]), "reference": (batch, arch["reference_dim"])}
+        if _residual(meta):
+            shapes["reference_joint_pos"] = (batch, len(contract_of(meta).joint_names))
     else:
         shapes = {"history": (batch, arch["history_steps"], arch["obs_dim"]),
                   "text_emb": (batch, arch["text_dim"]), "proprio": (batch, arch["obs_dim"])}
@@ -107,7 +122,7 @@ def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.
 
     path = Path(onnx_path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    graph = _GRAPHS[meta["kind"]](module, meta).eval()
+    graph = (_ResidualTeacherGraph if _residual(meta) else _GRAPHS[meta["kind"]])(module, meta).eval()
     inputs, outputs = io_names(meta)
     sample = example_inputs(meta, batch, seed)
     args = tuple(torch.from_numpy(sample[k]) for k in inputs)
@@ -180,8 +195,12 @@ class OnnxTeacherPolicy(TeacherPolicyBase):
         super().__init__(read_onnx_meta(onnx_path))
         self.session = _session(Path(onnx_path), threads)
 
-    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray) -> np.ndarray:
-        return self.session.run(["joint_pos_target"], {"teacher_state": teacher_state, "reference": reference})[0]
+    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray,
+               reference_joint_pos: np.ndarray | None = None) -> np.ndarray:
+        feeds = {"teacher_state": teacher_state, "reference": reference}
+        if reference_joint_pos is not None:
+            feeds["reference_joint_pos"] = reference_joint_pos
+        return self.session.run(["joint_pos_target"], feeds)[0]
 
 
 def load_onnx_policy(onnx_path: str | os.PathLike[str], encoder: TextEncoder | None = None,

@@ -89,15 +89,18 @@ class TeacherActor(nn.Module):
 
 
 class TeacherPolicyBase:
-    """Policy plumbing shared by the torch and ONNX teachers: reads ``teacher_state``, ``reference``."""
-
-    input_keys: tuple[str, ...] = ("teacher_state", "reference")
+    """Policy plumbing shared by the torch and ONNX teachers: reads ``teacher_state``, ``reference``
+    and, for a residual teacher (contract ``action_offset`` = ``reference_joint_pos``), the
+    reference joint angles of the next control step ``reference_joint_pos`` that its actions add to."""
 
     def __init__(self, meta: Mapping[str, Any]) -> None:
         self.meta = dict(meta)
         self.kind = "teacher"
         self.contract: PolicyContract = contract_of(meta)
         self._dims = {"teacher_state": int(meta["arch"]["state_dim"]), "reference": int(meta["arch"]["reference_dim"])}
+        if self.contract.action_offset == "reference_joint_pos":
+            self._dims["reference_joint_pos"] = len(self.contract.joint_names)
+        self.input_keys: tuple[str, ...] = tuple(self._dims)
 
     def reset(self, world_ids: np.ndarray | list[int] | None = None) -> None:
         """The teacher is memoryless: nothing to reset."""
@@ -118,7 +121,8 @@ class TeacherPolicyBase:
             arrays.append(arr)
         return self._infer(*arrays)
 
-    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray,
+               reference_joint_pos: np.ndarray | None = None) -> np.ndarray:
         """Joint targets (N, 27)."""
         raise NotImplementedError
 
@@ -131,6 +135,7 @@ class TeacherPolicy(TeacherPolicyBase):
         self.module = module.eval()
 
     @torch.inference_mode()
-    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray,
+               reference_joint_pos: np.ndarray | None = None) -> np.ndarray:
         raw = self.module(torch.from_numpy(teacher_state), torch.from_numpy(reference))
-        return self.contract.to_targets(raw.numpy())
+        return self.contract.to_targets(raw.numpy(), reference_joint_pos)

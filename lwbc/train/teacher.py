@@ -281,7 +281,8 @@ class TeacherTrainer:
         train_config = {**cfg_to_json(self.cfg), "iteration": self.iteration, "motions": self.motions_id,
                         "warm_started_from": self.parents,
                         "action_parameterisation": "reference_joint_pos + action_scale * raw"}
-        meta = make_meta("teacher", arch.to_dict(), make_contract(action_scale=self.cfg.task.action_scale_rad),
+        meta = make_meta("teacher", arch.to_dict(), make_contract(action_scale=self.cfg.task.action_scale_rad,
+                                                                  action_offset="reference_joint_pos"),
                          train_config=train_config)
         return save_checkpoint(path, actor, meta)
 

@@ -39,7 +39,7 @@ def teacher_ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
     with torch.no_grad():
         module.mlp[-1].weight.mul_(0.01)
         module.mlp[-1].bias.zero_()
-    meta = make_meta("teacher", module.cfg.to_dict(), make_contract(),
+    meta = make_meta("teacher", module.cfg.to_dict(), make_contract(action_offset="reference_joint_pos"),
                      train_config={"action_parameterisation": "reference_residual"})
     return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "teacher.pt", module, meta)
 

@@ -21,16 +21,17 @@ ENC = HashingEncoder(24)
 
 def _checkpoint(kind: str, path: Path) -> Path:
     torch.manual_seed(0)
-    if kind == "teacher":
+    if kind.startswith("teacher"):
         net = TeacherActor(make_teacher_cfg())
-        meta = make_meta("teacher", net.cfg.to_dict(), make_contract())
+        offset = "reference_joint_pos" if kind == "teacher_residual" else "home"
+        meta = make_meta("teacher", net.cfg.to_dict(), make_contract(action_offset=offset))
     else:
         net = make_student(make_student_cfg(kind, "compact", ENC.dim))
         meta = make_meta(kind, net.cfg.to_dict(), make_contract(), ENC)
     return save_checkpoint(path, net, meta)
 
 
-@pytest.fixture(scope="module", params=["teacher", "cvae", "mlp"])
+@pytest.fixture(scope="module", params=["teacher", "teacher_residual", "cvae", "mlp"])
 def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path, Path, str]:
     """A checkpoint of each kind exported through ``run_export`` (the ``lwbc export`` entry point)."""
     import contextlib
@@ -59,26 +60,45 @@ def test_metadata_props_hold_the_contract(exported) -> None:
     kind, _, onnx_path, _ = exported
     props = {p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}
     meta = json.loads(props["lwbc_meta"])
-    assert props["lwbc_kind"] == kind == meta["kind"]
+    assert props["lwbc_kind"] == kind.split("_")[0] == meta["kind"]
     assert meta["contract"]["joint_names"] == list(make_contract().joint_names)
-    assert (meta["text_encoder"] is None) == (kind == "teacher")
+    assert (meta["text_encoder"] is None) == kind.startswith("teacher")
 
 
 def test_onnx_policy_acts_like_the_checkpoint(exported) -> None:
     """An ONNX file is interchangeable with its checkpoint in evaluation (same targets, same latent)."""
     kind, ckpt, onnx_path, _ = exported
-    encoder = None if kind == "teacher" else ENC
+    encoder = None if kind.startswith("teacher") else ENC
     torch_policy, onnx_policy = load_policy(ckpt, encoder=encoder), load_policy(onnx_path, encoder=encoder)
     rng = np.random.default_rng(1)
     for _ in range(6):
         obs = {"proprio": rng.standard_normal((5, 90)).astype(np.float32),
                "teacher_state": rng.standard_normal((5, 175)).astype(np.float32),
-               "reference": rng.standard_normal((5, 141)).astype(np.float32), "text": "wave"}
+               "reference": rng.standard_normal((5, 141)).astype(np.float32), "text": "wave",
+               "reference_joint_pos": rng.standard_normal((5, 27)).astype(np.float32)}
         np.testing.assert_allclose(onnx_policy.act(obs), torch_policy.act(obs), rtol=0, atol=1e-5)
         if kind == "cvae":
             np.testing.assert_allclose(onnx_policy.latent(), torch_policy.latent(), rtol=0, atol=1e-5)
         else:
             assert onnx_policy.latent() is None
+
+
+def test_a_residual_teachers_targets_add_to_the_reference_angles(tmp_path: Path) -> None:
+    """The tracking teacher's exported targets are reference_joint_pos + scale * raw, in torch and
+    ONNX alike; without the reference angles the policy refuses to act."""
+    from lwbc.policies.checkpoint import build_module, read_checkpoint
+
+    ckpt = _checkpoint("teacher_residual", tmp_path / "t.pt")
+    ex.export_onnx(build_module(*read_checkpoint(ckpt)), read_checkpoint(ckpt)[0], tmp_path / "t.onnx")
+    rng = np.random.default_rng(2)
+    obs = {"teacher_state": rng.standard_normal((3, 175)).astype(np.float32),
+           "reference": rng.standard_normal((3, 141)).astype(np.float32)}
+    base = load_policy(ckpt).act({**obs, "reference_joint_pos": np.zeros((3, 27), np.float32)})
+    shifted = np.full((3, 27), 0.1, np.float32)
+    for policy in (load_policy(ckpt), load_policy(tmp_path / "t.onnx")):
+        np.testing.assert_allclose(policy.act({**obs, "reference_joint_pos": shifted}), base + 0.1, atol=1e-5)
+        with pytest.raises(LwbcError, match="reference_joint_pos"):
+            policy.act(obs)
 
 
 def test_parity_failure_is_loud(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
