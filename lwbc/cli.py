@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_export)
 
     p = sub.add_parser("eval", help="run an evaluation suite for one or more policies")
-    p.add_argument("suite", help="suite file, or a shipped suite name (tracking, smoke)")
+    p.add_argument("suite", help="suite file, or a shipped suite name (paper, smoke, tracking)")
     p.add_argument("--policy", action="append", required=True,
                    help="checkpoint, .onnx export, shipped name, or test:reference / test:home (repeatable)")
     p.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
@@ -251,9 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
     t.add_argument("--init-from", help="start this run from another run's training state (its folder or a train_*.pt): "
                    "networks, optimiser, iteration count and history carry over; PPO settings may differ")
-    t.add_argument("--entropy-coef", type=float, help="PPO entropy bonus (default 0.005)")
-    t.add_argument("--learning-epochs", type=int, help="PPO epochs per iteration (default 5)")
-    t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 4)")
+    t.add_argument("--entropy-coef", type=float, help="PPO entropy bonus (default 0.001)")
+    t.add_argument("--learning-epochs", type=int, help="PPO epochs per iteration (default 3)")
+    t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 2)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(handler=_train)
     st = tsub.add_parser("student", help="DAgger distillation of a teacher into a text-conditioned CVAE / MLP student")

@@ -44,9 +44,12 @@ class TeacherTrainCfg:
     hidden_dims: tuple[int, ...] = (512, 256, 128)
     init_noise_std: float = 0.5
     learning_rate: float = 1e-3
-    num_learning_epochs: int = 5
-    num_mini_batches: int = 4
-    entropy_coef: float = 0.005
+    num_learning_epochs: int = 3
+    num_mini_batches: int = 2
+    """3 epochs of 2 mini-batches: on 2 CPU cores the update dominates an iteration, and the shipped
+    teacher's second stage learned as fast per iteration as 5 x 4 did, in about 60 % of the time."""
+    entropy_coef: float = 0.001
+    """Small: at 0.005 the policy's action noise grew again after iteration ~2000 (entropy 17.0 -> 17.9)."""
     gamma: float = 0.99
     lam: float = 0.95
     desired_kl: float = 0.01

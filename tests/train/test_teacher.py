@@ -103,7 +103,7 @@ def test_a_warm_start_carries_weights_and_history_under_new_ppo_settings(tiny_cl
     assert child.iteration == 2 and len(child.history) == 2
     for key, value in child.runner.alg.actor.state_dict().items():
         assert torch.equal(value, weights[key]), key
-    assert child.parents[-1]["iteration"] == 2 and child.parents[-1]["config"]["entropy_coef"] == 0.005
+    assert child.parents[-1]["iteration"] == 2 and child.parents[-1]["config"]["entropy_coef"] == 0.001
     child.train(3, progress=False)
     child.close()
     resumed = TeacherTrainer(changed, tiny_clips, tmp_path / "child", "tiny")
