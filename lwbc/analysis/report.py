@@ -159,6 +159,19 @@ def _experiment(result: ResultFolder, name: str) -> pd.DataFrame:
     return result.rows[result.rows["experiment"] == name]
 
 
+def display_source(source: str | None) -> str:
+    """A checkpoint path as a report shows it: shipped checkpoints by their place in the package."""
+    from lwbc.policies.checkpoint import SHIPPED_DIR
+
+    if not source:
+        return "n/a"
+    path = Path(source)
+    try:
+        return f"shipped `{path.stem}` (lwbc/assets/checkpoints/{path.resolve().relative_to(SHIPPED_DIR).as_posix()})"
+    except ValueError:
+        return str(source)
+
+
 def header_section(result: ResultFolder) -> list[str]:
     """Title, suite, date and the policies with checkpoint hash and text encoder."""
     suite = result.summary.get("suite", {})
@@ -175,7 +188,7 @@ def header_section(result: ResultFolder) -> list[str]:
         encoder = p.get("text_encoder") or "none (no text input)"
         if p.get("text_encoder") and not str(p["text_encoder"]).startswith("clip"):
             encoder += " (the paper used CLIP)"
-        table.append({"policy": p.get("name"), "kind": p.get("kind"), "checkpoint": p.get("source"),
+        table.append({"policy": p.get("name"), "kind": p.get("kind"), "checkpoint": display_source(p.get("source")),
                       "sha256": p.get("sha256") or "n/a", "text encoder": encoder})
     lines.append(markdown_table(pd.DataFrame(table, columns=["policy", "kind", "checkpoint", "sha256",
                                                              "text encoder"])))
