@@ -172,6 +172,19 @@ def display_source(source: str | None) -> str:
         return str(source)
 
 
+def display_suite(path: str | None) -> str:
+    """A suite path as a report shows it: shipped suites by name."""
+    from lwbc.eval.suite import SHIPPED_SUITES_DIR
+
+    if not path:
+        return "(built in)"
+    try:
+        relative = Path(path).resolve().relative_to(SHIPPED_SUITES_DIR)
+    except ValueError:
+        return f"`{path}`"
+    return f"shipped `{relative.with_suffix('').as_posix()}` (lwbc/suites/{relative.as_posix()})"
+
+
 def header_section(result: ResultFolder) -> list[str]:
     """Title, suite, date and the policies with checkpoint hash and text encoder."""
     suite = result.summary.get("suite", {})
@@ -180,7 +193,7 @@ def header_section(result: ResultFolder) -> list[str]:
         stamp = (result.path / "summary.json").stat().st_mtime
         date = dt.datetime.fromtimestamp(stamp, dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC") + " (file time)"
     lines = [f"# Evaluation report: suite `{result.suite_name}`", "",
-             f"- suite file: `{suite.get('path') or '(built in)'}` (sha256 `{str(suite.get('sha256', ''))[:16]}`)",
+             f"- suite file: {display_suite(suite.get('path'))} (sha256 `{str(suite.get('sha256', ''))[:16]}`)",
              f"- date: {date}", f"- motions: `{result.summary.get('motions', '?')}`",
              f"- episodes per policy: {result.summary.get('episodes_per_policy', '?')}", "", "## Policies", ""]
     table = []
@@ -426,12 +439,32 @@ def transitions_section(result: ResultFolder) -> list[str]:
     return lines
 
 
+def comparisons_section(result: ResultFolder) -> list[str]:
+    """Paired differences (policy - baseline, same episodes and seeds) stored in ``summary.json``."""
+    comparisons = result.summary.get("comparisons") or []
+    if not comparisons:
+        return []
+    lines = ["## Paired comparison", "",
+             "Differences over the same episodes and seeds (policy minus baseline), mean [95 % bootstrap CI]; "
+             "an interval that excludes 0 is a difference this run resolves.", ""]
+    for comp in comparisons:
+        experiments = comp.get("by_experiment") or {"all": comp.get("difference", {})}
+        table = []
+        for experiment, metrics in experiments.items():
+            for metric, d in metrics.items():
+                table.append({"experiment": experiment, "metric": metric, "episodes": d.get("n"),
+                              f"{comp['policy']} - {comp['baseline']}": format_ci(d["mean"], d["ci_low"],
+                                                                                  d["ci_high"])})
+        lines += [f"### {comp['policy']} vs {comp['baseline']}", "", markdown_table(pd.DataFrame(table)), ""]
+    return lines
+
+
 def build_report(result_dir: str | Path) -> Path:
     """Write ``report.md`` and its PNG figures into the result folder; return the report's path."""
     result = read_result(result_dir)
     lines = header_section(result)
-    for section in (paper_tables_section, tracking_section, latent_section, interpolation_section,
-                    transitions_section):
+    for section in (paper_tables_section, comparisons_section, tracking_section, latent_section,
+                    interpolation_section, transitions_section):
         lines += section(result)
     out = result.path / "report.md"
     out.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
@@ -442,4 +475,5 @@ __all__ = ["BASE_COLUMNS", "EXTRA_COLUMNS", "GENERALIZATION_CATEGORIES", "PAPER_
            "IMITATION_LOSS_KEYS", "ResultFolder", "read_metrics_csv", "read_result", "format_ci", "aggregate",
            "markdown_table", "imitation_loss", "header_section", "unseen_commands_table", "ablation_table",
            "tracking_table", "paper_tables_section", "tracking_section",
-           "latent_section", "interpolation_section", "transitions_section", "build_report"]
+           "latent_section", "interpolation_section", "transitions_section", "comparisons_section",
+           "build_report"]

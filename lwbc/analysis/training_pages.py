@@ -137,7 +137,14 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
         err = sum(h["action_err_rad"] for h in last) / len(last)
         lines.append(f"| {name} | {run['iteration']} | {steps:,} | {compute_time_s(hist) / 3600:.2f} | "
                      f"{cfg['preset']} | {runs_encoder(run)} | {cfg['relative_tracking']} | {mse:.4f} | {err:.4f} |")
-    lines += ["", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
+    lines += ["", "Each was trained with (same budget for both)", "", "```bash"]
+    for name, run in loaded.items():
+        cfg = run["config"]
+        flags = " --no-relative-tracking" if not cfg["relative_tracking"] else ""
+        lines.append(f"lwbc train student --teacher teacher --arch {cfg['arch']} --encoder "
+                     f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']} --out runs/student-{name} "
+                     f"--iterations {run['iteration']} --envs {cfg['task']['num_envs']}{flags}")
+    lines += ["```", "", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
               "", "![DAgger curves](loss_curves.png)", ""]
     policies = [p for p in [teacher, *runs] if p in summary["aggregates"]]
     missing = [p for p in [teacher, *runs] if p not in summary["aggregates"]]

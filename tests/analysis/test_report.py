@@ -178,3 +178,24 @@ def test_report_from_real_smoke_run(tmp_path, capsys) -> None:
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     text = Path(result["report"]).read_text()
     assert "| test:reference | easy | 1 |" in text and "tracking.png" in result["figures"]
+
+
+def test_paired_comparisons_and_shipped_paths_are_shown_portably(tmp_path) -> None:
+    """The report lists each stored paired difference with its CI, and names shipped suites and
+    checkpoints by their place in the package rather than by an absolute path."""
+    import pandas as pd
+
+    from lwbc.analysis.report import ResultFolder, comparisons_section, display_source, display_suite
+    from lwbc.eval.suite import SHIPPED_SUITES_DIR
+    from lwbc.policies.checkpoint import SHIPPED_DIR
+
+    diff = {"mean": -0.07, "ci_low": -0.15, "ci_high": 0.0, "n": 58}
+    summary = {"comparisons": [{"policy": "mlp", "baseline": "cvae", "difference": {"success": diff},
+                                "by_experiment": {"tracking": {"success": diff}}}]}
+    lines = comparisons_section(ResultFolder(tmp_path, summary, pd.DataFrame()))
+    text = "\n".join(lines)
+    assert "### mlp vs cvae" in text and "| tracking | success | 58 | -0.07 [-0.15, 0] |" in text
+    assert comparisons_section(ResultFolder(tmp_path, {}, pd.DataFrame())) == []
+    assert display_suite(str(SHIPPED_SUITES_DIR / "paper.toml")).startswith("shipped `paper`")
+    assert display_suite("/elsewhere/mine.toml") == "`/elsewhere/mine.toml`"
+    assert display_source(str(SHIPPED_DIR / "cvae.pt")) == "shipped `cvae` (lwbc/assets/checkpoints/cvae.pt)"
