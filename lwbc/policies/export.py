@@ -106,6 +106,25 @@ def example_inputs(meta: Mapping[str, Any], batch: int, seed: int = 0) -> dict[s
     return out
 
 
+def scale_to_normaliser(module: nn.Module, meta: Mapping[str, Any], sample: dict[str, np.ndarray]) -> None:
+    """Redraw the observation inputs around the network's own normaliser statistics (mean + std x
+    N(0, 1)), in place: standard-normal raw observations sit hundreds of standard deviations from
+    what a trained network ever sees on near-constant dims, and the parity check should test the
+    inputs a policy meets, not float32 round-off amplified a thousandfold."""
+    norm = getattr(module, "obs_normalizer", None)
+    if norm is None or not hasattr(norm, "_mean"):
+        return
+    mean, std = norm._mean.detach().numpy().reshape(-1), norm._std.detach().numpy().reshape(-1)
+    if meta["kind"] == "teacher":
+        split = int(meta["arch"]["state_dim"])
+        keys = {"teacher_state": slice(0, split), "reference": slice(split, None)}
+        for key, part in keys.items():
+            sample[key] = (mean[part] + std[part] * sample[key]).astype(np.float32)
+        return
+    for key in ("history", "proprio"):
+        sample[key] = (mean + std * sample[key]).astype(np.float32)
+
+
 def _session(path: Path, threads: int) -> Any:
     import onnxruntime as ort
 
@@ -125,6 +144,7 @@ def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.
     graph = (_ResidualTeacherGraph if _residual(meta) else _GRAPHS[meta["kind"]])(module, meta).eval()
     inputs, outputs = io_names(meta)
     sample = example_inputs(meta, batch, seed)
+    scale_to_normaliser(module, meta, sample)
     args = tuple(torch.from_numpy(sample[k]) for k in inputs)
     dim = torch.export.Dim("batch", min=1, max=1 << 16)
     # The exporter warns that all inputs share one batch-axis name: that is intended.

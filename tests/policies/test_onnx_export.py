@@ -122,3 +122,29 @@ def test_foreign_onnx_is_refused(tmp_path: Path) -> None:
     onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)]), str(tmp_path / "f.onnx"))
     with pytest.raises(LwbcError, match="f.onnx: not an lwbc export"):
         load_policy(tmp_path / "f.onnx")
+
+
+def test_parity_inputs_follow_the_networks_normaliser() -> None:
+    """Parity inputs are drawn around the normaliser's mean and std, where a trained policy works."""
+    net = make_student(make_student_cfg("mlp", "compact", ENC.dim))
+    net.obs_normalizer._mean.fill_(5.0)
+    net.obs_normalizer._std.fill_(0.01)
+    meta = make_meta("mlp", net.cfg.to_dict(), make_contract(), ENC)
+    sample = ex.example_inputs(meta, batch=64)
+    ex.scale_to_normaliser(net, meta, sample)
+    assert abs(float(sample["proprio"].mean()) - 5.0) < 0.01 and float(sample["proprio"].std()) < 0.02
+    assert abs(float(sample["history"].mean()) - 5.0) < 0.01
+
+
+@pytest.mark.parametrize("name", ["teacher", "cvae", "mlp"])
+def test_shipped_checkpoints_export_within_tolerance(name: str, tmp_path: Path) -> None:
+    """Every checkpoint that ships with lwbc loads by name and exports to ONNX with parity."""
+    from lwbc.policies.checkpoint import build_module, read_checkpoint, shipped_names
+
+    if name not in shipped_names():
+        pytest.skip(f"no shipped {name} checkpoint in this checkout")
+    meta, state = read_checkpoint(name)
+    result = ex.export_onnx(build_module(meta, state), meta, tmp_path / f"{name}.onnx")
+    assert result["kind"] == name and result["max_abs_diff"] <= 1e-5
+    if name == "teacher":
+        assert meta["contract"]["action_offset"] == "reference_joint_pos"
