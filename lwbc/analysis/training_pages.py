@@ -151,7 +151,7 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
     if missing:
         raise LwbcError(f"{eval_dir}: the evaluation has no policy {', '.join(missing)}; "
                         f"it has {', '.join(summary['aggregates'])}")
-    lines += _tracking_intro(summary)[2:]
+    lines += _tracking_intro(summary)
     lines += ["## Teacher vs students", ""]
     for group in ("overall", "easy", "hard"):
         lines += [f"{group} clips:", "", comparison_table(summary, policies, group)]
