@@ -65,6 +65,11 @@ class ResultFolder:
         path = self.path / "artifacts" / file_stem(policy) / name
         return path if path.is_file() else None
 
+    def artifacts(self, name: str) -> list[tuple[str, Path]]:
+        """(policy, path) of every policy that has ``artifacts/<policy>/<name>``."""
+        found = [(p["name"], self.artifact(p["name"], name)) for p in self.policies]
+        return [(policy, path) for policy, path in found if path is not None]
+
 
 def read_metrics_csv(path: Path) -> pd.DataFrame:
     """``metrics.csv`` as a frame; old files without ``experiment``/``category`` read as tracking."""
@@ -323,8 +328,7 @@ def latent_section(result: ResultFolder) -> list[str]:
     from lwbc.analysis.tsne import STANDING_S, embed_latents, latent_structure, read_latents, subsample
 
     lines = ["## Latent structure", ""]
-    found = [(p["name"], result.artifact(p["name"], "latents.npz")) for p in result.policies]
-    found = [(name, path) for name, path in found if path is not None]
+    found = result.artifacts("latents.npz")
     if not found:
         return lines + ["_Not in this result folder (no `artifacts/<policy>/latents.npz`)._", ""]
     for name, path in found:
@@ -366,8 +370,7 @@ def interpolation_section(result: ResultFolder) -> list[str]:
     from lwbc.analysis.plots import plot_interpolation
 
     lines = ["## Interpolation", ""]
-    items = [(p["name"], result.artifact(p["name"], "interpolation.npz")) for p in result.policies]
-    items = [(name, path) for name, path in items if path is not None]
+    items = result.artifacts("interpolation.npz")
     if not items:
         return lines + ["_Not in this result folder (no `artifacts/<policy>/interpolation.npz`)._", ""]
     rows = _experiment(result, "interpolation")
@@ -406,8 +409,7 @@ def transitions_section(result: ResultFolder) -> list[str]:
     from lwbc.analysis.plots import plot_transitions
 
     lines = ["## Transitions", ""]
-    items = [(p["name"], result.artifact(p["name"], "transitions.npz")) for p in result.policies]
-    items = [(name, path) for name, path in items if path is not None]
+    items = result.artifacts("transitions.npz")
     if not items:
         return lines + ["_Not in this result folder (no `artifacts/<policy>/transitions.npz`)._", ""]
     for name, path in items:

@@ -120,6 +120,10 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
                           teacher: str = "teacher") -> Path:
     """``reports/students/README.md``: DAgger curves of each student and teacher vs students tracking."""
     summary = read_summary(eval_dir)
+    missing = [p for p in [teacher, *runs] if p not in summary["aggregates"]]
+    if missing:
+        raise LwbcError(f"{eval_dir}: the evaluation has no policy {', '.join(missing)}; "
+                        f"it has {', '.join(summary['aggregates'])}")
     loaded = {name: read_run(path) for name, path in runs.items()}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -146,11 +150,7 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
                      f"--iterations {run['iteration']} --envs {cfg['task']['num_envs']}{flags}")
     lines += ["```", "", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
               "", "![DAgger curves](loss_curves.png)", ""]
-    policies = [p for p in [teacher, *runs] if p in summary["aggregates"]]
-    missing = [p for p in [teacher, *runs] if p not in summary["aggregates"]]
-    if missing:
-        raise LwbcError(f"{eval_dir}: the evaluation has no policy {', '.join(missing)}; "
-                        f"it has {', '.join(summary['aggregates'])}")
+    policies = [teacher, *runs]
     lines += _tracking_intro(summary)
     lines += ["## Teacher vs students", ""]
     for group in ("overall", "easy", "hard"):
@@ -164,11 +164,7 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
 
 def runs_encoder(run: dict[str, Any]) -> str:
     """The text encoder id a student run used (from its training state)."""
-    state_path = run["path"]
-    import torch
-
-    state = torch.load(state_path, weights_only=True)
-    return json.loads(state.get("encoder_json", "{}")).get("id", "unknown")
+    return (run.get("encoder") or {}).get("id", "unknown")
 
 
 def run_training_report(kind: str, runs: list[str], eval_dir: str, out: str, shipped: str | None = None,

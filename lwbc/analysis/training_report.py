@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from lwbc.errors import LwbcError
+from lwbc.train.states import latest_state
 
 CURVE_KEYS = (
     ("Reward/keypoint_tracking", "keypoint tracking (per step)"),
@@ -35,19 +36,19 @@ TRACKING_METRICS = (("success", "success", "{:.1%}"), ("motion_quality", "motion
 
 
 def read_run(run_dir: str | Path) -> dict[str, Any]:
-    """The newest training state of a teacher or student run folder, as plain data."""
-    run_dir = Path(run_dir)
-    marker = run_dir / "checkpoints" / "latest.txt"
-    if not marker.is_file():
+    """The newest training state of a teacher or student run folder, as plain data
+    (``encoder``: the student's text encoder ``{"id", "dim"}``, None for the teacher)."""
+    path = latest_state(run_dir)
+    if path is None:
         raise LwbcError(f"{run_dir}: no training run here (missing checkpoints/latest.txt)")
-    path = marker.parent / marker.read_text().strip()
     try:
         state = torch.load(path, weights_only=True)
     except Exception as error:
         raise LwbcError(f"{path}: not a readable training state ({error})") from None
     return {"path": path, "format": state.get("format"), "iteration": int(state["iteration"]),
             "history": json.loads(state["history_json"]), "config": json.loads(state["config_json"]),
-            "parents": json.loads(state.get("parents_json", "[]"))}
+            "parents": json.loads(state.get("parents_json", "[]")),
+            "encoder": json.loads(state.get("encoder_json", "null"))}
 
 
 def read_training_history(run_dir: str | Path) -> tuple[list[dict], dict]:

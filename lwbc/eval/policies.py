@@ -100,9 +100,8 @@ class TeacherEval(EvalPolicy):
         """The teacher's absolute targets: reference angles of the next step + scale x its raw output."""
         obs = task.observation()
         split = self.policy.meta["arch"]["state_dim"]
-        ref_next = task.ref.frame(task.clip, task.time_s + task.dt_s).joint_pos
         out = self.policy.act({"teacher_state": obs[:, :split], "reference": obs[:, split:],
-                               "reference_joint_pos": ref_next})
+                               "reference_joint_pos": task.next_reference_joint_pos()})
         return np.clip(np.asarray(out, np.float64), task.joint_lo, task.joint_hi)
 
 

@@ -81,12 +81,14 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
             raise LwbcError(f"{trainer.out_dir} already holds a run (latest {latest.name}); "
                             "pass --resume or a new --out")
         elif init_from is not None:
+            from lwbc.train.states import latest_state
+
             source = Path(init_from)
             if source.is_dir():
-                marker = source / "checkpoints" / "latest.txt"
-                if not marker.is_file():
+                newest = latest_state(source)
+                if newest is None:
                     raise LwbcError(f"--init-from {source}: no training state in it (no checkpoints/latest.txt)")
-                source = marker.parent / marker.read_text().strip()
+                source = newest
             if not source.is_file():
                 raise LwbcError(f"--init-from {source}: no such training state")
             trainer.warm_start(source)

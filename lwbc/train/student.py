@@ -65,6 +65,7 @@ from lwbc.policies.students import (
 from lwbc.text.encoders import TextEncoder
 from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker
+from lwbc.train.states import LATEST_MARKER, latest_state
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
 
 TRAIN_STATE_VERSION = 1
@@ -343,8 +344,7 @@ class StudentTrainer:
 
     def latest_checkpoint(self) -> Path | None:
         """The newest training state in ``out_dir``, if any."""
-        marker = self.out_dir / "checkpoints" / "latest.txt"
-        return self.out_dir / "checkpoints" / marker.read_text().strip() if marker.is_file() else None
+        return latest_state(self.out_dir)
 
     def save(self) -> Path:
         """Write the full training state (exact resume), update ``latest``, prune old states."""
@@ -369,7 +369,7 @@ class StudentTrainer:
         tmp = path.with_suffix(".tmp")
         torch.save(state, tmp)
         os.replace(tmp, path)
-        (path.parent / "latest.txt").write_text(path.name + "\n")
+        (path.parent / LATEST_MARKER).write_text(path.name + "\n")
         for old in sorted(path.parent.glob("train_*.pt"))[:-self.cfg.keep_checkpoints]:
             old.unlink()
         return path

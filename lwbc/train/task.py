@@ -186,10 +186,14 @@ class TrackingTask:
         return np.concatenate([self.sim.teacher_state(), self.reference_obs()], axis=1).astype(np.float32)
 
     # -- step --------------------------------------------------------------------------------
+    def next_reference_joint_pos(self) -> np.ndarray:
+        """(N, 27) reference joint angles of the next control step: what residual actions add to."""
+        return self.ref.frame(self.clip, self.time_s + self.dt_s).joint_pos
+
     def targets_from_action(self, action: np.ndarray) -> np.ndarray:
         """Absolute PD targets of a residual action (what the environment applies and students imitate)."""
-        ref_next = self.ref.frame(self.clip, self.time_s + self.dt_s).joint_pos
-        return np.clip(ref_next + self.cfg.action_scale_rad * action, self.joint_lo, self.joint_hi)
+        targets = self.next_reference_joint_pos() + self.cfg.action_scale_rad * action
+        return np.clip(targets, self.joint_lo, self.joint_hi)
 
     def step(self, action: np.ndarray) -> StepResult:
         """Apply residual actions (N, 27), return observation, reward, terminations and log."""

@@ -27,6 +27,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from lwbc.errors import LwbcError
+from lwbc.train.states import LATEST_MARKER, latest_state
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
 from lwbc.train.vecenv import TrackingVecEnv
 
@@ -157,7 +158,7 @@ class TeacherTrainer:
         tmp = path.with_suffix(".tmp")
         torch.save(state, tmp)
         os.replace(tmp, path)
-        (self.out_dir / "checkpoints" / "latest.txt").write_text(path.name + "\n")
+        (path.parent / LATEST_MARKER).write_text(path.name + "\n")
         for old in sorted(path.parent.glob("train_*.pt"))[:-self.keep_states]:
             old.unlink()
         return path
@@ -215,10 +216,7 @@ class TeacherTrainer:
 
     def latest_checkpoint(self) -> Path | None:
         """The newest training state in ``out_dir``, if any."""
-        marker = self.out_dir / "checkpoints" / "latest.txt"
-        if not marker.is_file():
-            return None
-        return self.out_dir / "checkpoints" / marker.read_text().strip()
+        return latest_state(self.out_dir)
 
     # -- training ----------------------------------------------------------------------------
     def train(self, iterations: int, progress: bool = True) -> list[dict]:
