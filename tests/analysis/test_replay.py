@@ -100,7 +100,12 @@ def test_summary_equals_what_the_run_printed(recorded: SimpleNamespace) -> None:
     """`lwbc replay --summary` must report the same falls and metrics as the run itself."""
     replayed = replay.summarize_rollout(replay.read_rollout(recorded.out))
     expected = {k: v for k, v in recorded.result.summary.items() if k not in ("out_mcap", "randomization")}
+    # pytest.approx compares flat mappings only (newer pytest refuses nested ones): per-command rows apart
+    commands = expected.pop("commands")
     assert {k: replayed[k] for k in expected} == pytest.approx(expected)
+    assert len(replayed["commands"]) == len(commands)
+    for got, want in zip(replayed["commands"], commands):
+        assert got == pytest.approx(want)
 
 
 def test_truncated_file_replays_up_to_last_complete_step_with_warning(recorded: SimpleNamespace) -> None:
