@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from lwbc.errors import LwbcError
 
@@ -64,8 +65,13 @@ def _export(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     from lwbc.eval.cli import run_eval
 
+    def write_report(out_dir: Path) -> dict:
+        from lwbc.analysis.report import build_report
+
+        return {"report": str(build_report(out_dir))}
+
     return run_eval(suite=args.suite, policies=args.policy, out=args.out, commands=args.commands,
-                    motions=args.motions, resume=args.resume, as_json=args.json)
+                    motions=args.motions, resume=args.resume, as_json=args.json, finish=write_report)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -22,6 +22,7 @@ import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import pandas as pd
@@ -143,8 +144,12 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_eval(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
-             motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0) -> int:
-    """Run ``suite`` for every ``--policy``, write the result folder, print the summary; exit status."""
+             motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0,
+             finish: Callable[[Path], dict[str, Any]] | None = None) -> int:
+    """Run ``suite`` for every ``--policy``, write the result folder, print the summary; exit status.
+
+    ``finish`` runs on the written folder before the summary is printed (the command line builds
+    ``report.md`` with it, a later stage than this one); what it returns joins the printed result."""
     from lwbc.eval.runner import plan_episodes, run_suite
     from lwbc.robot.g1 import make_g1_cfg
     from lwbc.train.run import resolve_motions
@@ -195,6 +200,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes,
               "policies": _headline(summary)}
+    if finish is not None:
+        result.update(finish(out_dir))
     if as_json:
         from lwbc.cli import print_json
 

@@ -174,3 +174,14 @@ def test_commands_file_drives_a_student(tmp_path, library_path, student_ckpt, ca
     commands.write_text("# test commands\nwalk forward\n\nwave the right hand\n")
     result = _run(str(suite), [str(student_ckpt)], tmp_path / "out", library_path, capsys, commands=str(commands))
     assert set(result["policies"]["cvae"]["per_item"]) == {"walk forward", "wave the right hand"}
+
+
+def test_lwbc_eval_writes_the_report_beside_the_results(tmp_path, library_path, capsys) -> None:
+    """The command writes report.md into the result folder and names it in its JSON."""
+    from lwbc.cli import main
+
+    out = tmp_path / "out"
+    assert main(["eval", _suite(tmp_path), "--policy", "test:reference", "--out", str(out),
+                 "--motions", str(library_path), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["report"] == str(out / "report.md") and (out / "report.md").read_text().startswith("# Evaluation")
