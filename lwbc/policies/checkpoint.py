@@ -76,6 +76,10 @@ class PolicyContract:
     """Rate at which the students' proprio history is sampled."""
     history_steps: int = L.STUDENT_HISTORY_STEPS
     """Length of the students' proprio history."""
+    leg_natural_freq_hz: float = 30.0
+    """Natural frequency of the leg PD loops the policy was trained with (the G1 model's gains,
+    kp = armature * (2 pi f)^2; the upper body is always 10 Hz). Checkpoints written before this
+    field existed were trained at 30 Hz."""
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
@@ -135,10 +139,13 @@ class PolicyContract:
         return cls(**kw)
 
 
-def make_contract(num_dof: int = 27, action_scale: float = DEFAULT_ACTION_SCALE,
-                  action_offset: str = "home") -> PolicyContract:
-    """The G1 contract: canonical joints, the shared layouts, uniform scale, and the action offset
-    (``home``: the home pose; ``reference_joint_pos``: the tracking teacher's reference angles)."""
+def make_contract(num_dof: int = 27, action_scale: float | tuple[float, ...] = DEFAULT_ACTION_SCALE,
+                  action_offset: str = "home", reference_layout: L.Layout = L.REFERENCE_LAYOUT,
+                  leg_natural_freq_hz: float = 30.0) -> PolicyContract:
+    """The G1 contract: canonical joints, the shared layouts, the action scale (one value for
+    every joint, or one per joint), the action offset (``home``: the home pose;
+    ``reference_joint_pos``: the tracking teacher's reference angles), the teacher's reference
+    layout and the leg PD frequency."""
     from lwbc.robot.g1 import home_joint_pos, make_g1_cfg
 
     g1 = make_g1_cfg(num_dof)
@@ -146,11 +153,13 @@ def make_contract(num_dof: int = 27, action_scale: float = DEFAULT_ACTION_SCALE,
     if num_dof != L.NUM_ACTIONS:
         raise LwbcError(f"the observation layouts are defined for {L.NUM_ACTIONS} DoF, got num_dof={num_dof}")
     layouts = {"proprio": L.PROPRIO_LAYOUT, "teacher_state": L.TEACHER_STATE_LAYOUT,
-               "privileged": L.PRIVILEGED_LAYOUT, "reference": L.REFERENCE_LAYOUT}
+               "privileged": L.PRIVILEGED_LAYOUT, "reference": tuple(reference_layout)}
+    scale = ((float(action_scale),) * len(names) if np.isscalar(action_scale)
+             else tuple(float(x) for x in action_scale))  # type: ignore[union-attr]
     return PolicyContract(joint_names=names, layouts=layouts,
                           action_offset_rad=tuple(float(x) for x in home_joint_pos(names)),
-                          action_scale=(float(action_scale),) * len(names), control_rate_hz=g1.control_hz,
-                          action_offset=action_offset)
+                          action_scale=scale, control_rate_hz=g1.control_hz,
+                          action_offset=action_offset, leg_natural_freq_hz=float(leg_natural_freq_hz))
 
 
 C = TypeVar("C")

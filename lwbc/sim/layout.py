@@ -54,6 +54,18 @@ REFERENCE_LAYOUT: Layout = (
 )
 """The teacher's reference s_ref (141 dims)."""
 
+TRACKER_REFERENCE_LAYOUT: Layout = REFERENCE_LAYOUT + (
+    ("ref_joint_pos", NUM_ACTIONS),    # reference angles of all 27 joints at t + dt, relative to home
+    ("ref_joint_vel", NUM_ACTIONS),    # rad/s, same instant
+    ("anchor_pos_b", 3),               # reference pelvis position in the robot's base frame (m)
+    ("anchor_rot6d_b", 6),             # reference pelvis orientation in the base frame: first two columns
+)
+"""The ``tracker`` observation's reference (204 dims): the paper's s_ref plus the full joint
+reference that the residual actions add to, and the anchor's reference pose relative to the robot."""
+
+TEACHER_REFERENCE_LAYOUTS: dict[str, Layout] = {"paper": REFERENCE_LAYOUT, "tracker": TRACKER_REFERENCE_LAYOUT}
+"""Reference layout of each teacher observation set (``TaskCfg.observation``)."""
+
 STUDENT_HISTORY_STEPS = 20
 STUDENT_HISTORY_RATE_HZ = 10.0
 
@@ -77,3 +89,4 @@ assert size(PROPRIO_LAYOUT) == 90
 assert size(PRIVILEGED_LAYOUT) == 64
 assert size(TEACHER_STATE_LAYOUT) == 175
 assert size(REFERENCE_LAYOUT) == 141
+assert size(TRACKER_REFERENCE_LAYOUT) == 204

@@ -18,7 +18,8 @@ from lwbc.robot.joints import (
     joint_mirror_map, name_mirror_perm,
 )
 from lwbc.sim.layout import (
-    NUM_FUTURE_FRAMES, PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, REFERENCE_LAYOUT, TEACHER_STATE_LAYOUT, Layout,
+    NUM_FUTURE_FRAMES, PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, REFERENCE_LAYOUT, TEACHER_REFERENCE_LAYOUTS,
+    TEACHER_STATE_LAYOUT, Layout,
 )
 
 # The 28 links of the 27-DoF model: the locked waist links are fused into waist_yaw_link.
@@ -62,6 +63,11 @@ def _block_rules() -> dict[str, Callable[[], MirrorMap]]:
         "privileged": lambda: layout_mirror(PRIVILEGED_LAYOUT),
         "future_keypoint_pos_b": lambda: _vec3(POLAR_SIGN, len(future_items), future_items),
         "dof_commands": lambda: _joints(UPPER_BODY_COMMAND_JOINTS),
+        "ref_joint_pos": _joints,
+        "ref_joint_vel": _joints,
+        "anchor_pos_b": lambda: _vec3(POLAR_SIGN),
+        # R' = M R M with M = diag(1, -1, 1): column x keeps the polar rule, column y gets its negative
+        "anchor_rot6d_b": lambda: (np.arange(6), np.concatenate([POLAR_SIGN, -POLAR_SIGN])),
     }
 
 
@@ -83,9 +89,9 @@ TEACHER_OBS_LAYOUT: Layout = TEACHER_STATE_LAYOUT + REFERENCE_LAYOUT
 """The teacher actor's input: robot state s_t (175) followed by the reference s_ref (141)."""
 
 
-def teacher_obs_mirror() -> MirrorMap:
-    """Mirror map of the teacher's 316-dim observation."""
-    return layout_mirror(TEACHER_OBS_LAYOUT)
+def teacher_obs_mirror(observation: str = "paper") -> MirrorMap:
+    """Mirror map of the teacher's observation (``paper``: 316 dims, ``tracker``: 379)."""
+    return layout_mirror(TEACHER_STATE_LAYOUT + TEACHER_REFERENCE_LAYOUTS[observation])
 
 
 def proprio_mirror() -> MirrorMap:

@@ -69,6 +69,28 @@ def _angular_velocity_w(quat: np.ndarray, fps: float) -> np.ndarray:
     return axis * (angle / (span / fps))[:, None]
 
 
+FOOT_KEYPOINTS = slice(5, 7)
+"""Left and right foot in the keypoint order (torso, elbows, hands, feet)."""
+CONTACT_HEIGHT_M = 0.03
+"""A reference foot is planted when its sole keypoint is this close to the clip's lowest sole height..."""
+CONTACT_SPEED_M_PER_S = 0.5
+"""... and it moves slower than this horizontally."""
+
+
+def reference_foot_contact(foot_pos_w: np.ndarray, fps: float) -> np.ndarray:
+    """(T, 2) bool contact states of a clip's (T, 2, 3) foot keypoints, from height and speed.
+
+    The floor is taken as the lowest sole height of the clip (retargeted clips stand on z = 0,
+    mocap clips may not), so a foot counts as planted within ``CONTACT_HEIGHT_M`` of it.
+    """
+    pos = np.asarray(foot_pos_w, np.float64)
+    if len(pos) < 2:
+        return np.ones(pos.shape[:2], dtype=bool)
+    speed = np.linalg.norm(np.gradient(pos[..., :2], 1.0 / fps, axis=0), axis=-1)
+    floor = pos[..., 2].min()
+    return (pos[..., 2] - floor < CONTACT_HEIGHT_M) & (speed < CONTACT_SPEED_M_PER_S)
+
+
 class ReferenceMotions:
     """Flat, concatenated clips with per-clip offsets for batched time lookup."""
 
@@ -93,6 +115,12 @@ class ReferenceMotions:
                                               if len(c.root_pos_w) > 1 else np.zeros_like(c.root_pos_w)
                                               for c in clips])
         self.root_ang_vel_w = np.concatenate([_angular_velocity_w(c.root_quat_wxyz, self.fps) for c in clips])
+        feet = [np.asarray(c.keypoints_pos_w)[:, FOOT_KEYPOINTS] for c in clips]
+        self.foot_vel_w = np.concatenate([np.gradient(f, 1.0 / self.fps, axis=0) if len(f) > 1 else np.zeros_like(f)
+                                          for f in feet])
+        """(F, 2, 3) left/right foot keypoint velocities, world frame."""
+        self.foot_contact = np.concatenate([reference_foot_contact(f, self.fps) for f in feet])
+        """(F, 2) bool: the reference foot is planted (see :func:`reference_foot_contact`)."""
 
     @property
     def num_clips(self) -> int:
@@ -126,6 +154,13 @@ class ReferenceMotions:
             joint_pos=lerp(self.joint_pos), joint_vel=lerp(self.joint_vel),
             keypoint_pos_w=lerp(self.keypoint_pos_w),
         )
+
+    def foot_state(self, clip: np.ndarray, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reference foot contacts (N, 2) bool (nearest frame) and foot velocities (N, 2, 3) (interpolated)."""
+        a, b, alpha = self._index(np.asarray(clip), np.asarray(time_s, dtype=np.float64))
+        contact = np.where((alpha < 0.5)[:, None], self.foot_contact[a], self.foot_contact[b])
+        w = alpha[:, None, None]
+        return contact, self.foot_vel_w[a] * (1.0 - w) + self.foot_vel_w[b] * w
 
     def keypoints_at(self, clip: np.ndarray, time_s: np.ndarray) -> np.ndarray:
         """Only the keypoints (N, K, 3) at the given times (cheaper than a full frame)."""

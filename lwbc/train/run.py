@@ -2,55 +2,115 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from lwbc.errors import LwbcError
 
 
+def _cache_root() -> Path:
+    return Path(os.environ.get("LWBC_CACHE", Path.home() / ".cache" / "lwbc")) / "motions"
+
+
+def _code_digest(digest: object) -> None:
+    from lwbc.motion import build, bvh, retarget, scaling
+
+    for module in (build, bvh, retarget, scaling):
+        digest.update(Path(module.__file__).read_bytes())  # type: ignore[attr-defined]
+
+
 def builtin_library_path() -> Path:
     """Cache location of the retargeted built-in library, keyed by a hash of the generated
     motions and of the retargeting code, so any change to either rebuilds it."""
-    import hashlib
-
-    from lwbc.motion import build, builtin, retarget, scaling
+    from lwbc.motion import builtin
 
     digest = hashlib.sha256()
     for motion in builtin.builtin_motions():
         digest.update(motion.name.encode())
         digest.update(motion.joints_w.tobytes())
-    for module in (build, retarget, scaling):
-        digest.update(Path(module.__file__).read_bytes())
-    root = Path(os.environ.get("LWBC_CACHE", Path.home() / ".cache" / "lwbc"))
-    return root / "motions" / f"builtin-g1-27dof-{digest.hexdigest()[:12]}.npz"
+    _code_digest(digest)
+    return _cache_root() / f"builtin-g1-27dof-{digest.hexdigest()[:12]}.npz"
+
+
+def bvh_library_path(folder: Path) -> Path:
+    """Cache location of a retargeted BVH folder, keyed by its files' bytes (clips, manifest) and the code."""
+    digest = hashlib.sha256()
+    for f in sorted(folder.rglob("*")):
+        if f.is_file() and f.suffix.lower() in (".bvh", ".json"):
+            digest.update(f.relative_to(folder).as_posix().encode())
+            digest.update(f.read_bytes())
+    _code_digest(digest)
+    return _cache_root() / f"bvh-{folder.name}-g1-27dof-{digest.hexdigest()[:12]}.npz"
+
+
+def _build_cached(path: Path, what: str, load: Callable[[], list]) -> Path:
+    if not path.is_file():
+        from lwbc.motion.build import build_motion_library
+
+        print(f"retargeting {what} once (cached at {path}) ...", file=sys.stderr)
+        library, failures = build_motion_library(load())
+        for failure in failures:
+            print(f"warning: {failure}", file=sys.stderr)
+        if library is None:
+            raise LwbcError(f"{what}: no clip could be retargeted")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        library.save(path)
+    return path
+
+
+def _bvh_folder_motions(folder: Path) -> list:
+    from lwbc.motion.build import load_source
+
+    manifest = folder / "manifest.json"
+    source = folder / "bvh" if (folder / "bvh").is_dir() else folder
+    motions, failures = load_source("bvh", str(source), str(manifest) if manifest.is_file() else None)
+    for failure in failures:
+        print(f"warning: {failure}", file=sys.stderr)
+    return motions
+
+
+MOTIONS_HELP = ("motion libraries, comma-separated: 'builtin', a file written by `lwbc motion build`, or "
+                "'bvh:DIR' (a BVH folder with an optional manifest.json beside its clips or its bvh/ folder, "
+                "retargeted once and cached), e.g. builtin,bvh:../shared/data/cmu")
 
 
 def resolve_motions(motions: str) -> tuple[list, str]:
-    """Clips of a motion library file, or of the built-in library (retargeted once and cached)."""
+    """Clips of one or more motion libraries (see :data:`MOTIONS_HELP`) and an id naming them."""
     from lwbc.motion.library import load_motion_library
 
-    if motions == "builtin":
-        path = builtin_library_path()
-        if not path.is_file():
-            from lwbc.motion.build import build_motion_library
-            from lwbc.motion.builtin import builtin_motions
-
-            print(f"retargeting the built-in library once (cached at {path}) ...", file=sys.stderr)
-            library, failures = build_motion_library(builtin_motions())
-            for failure in failures:
-                print(f"warning: {failure}", file=sys.stderr)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            library.save(path)
-        return list(load_motion_library(path).clips), "builtin"
-    path = Path(motions)
-    if not path.exists():
-        raise LwbcError(f"{motions}: no such motion library (give a file written by `lwbc motion build` or 'builtin')")
-    library = load_motion_library(path)
-    if library.num_dof != 27:
-        raise LwbcError(f"{motions}: the teacher tracks the 27-DoF G1, this library has {library.num_dof} DoF")
-    return list(library.clips), str(path)
+    clips: list = []
+    ids: list[str] = []
+    for part in [p.strip() for p in motions.split(",") if p.strip()] or [motions]:
+        if part == "builtin":
+            path, ident = _build_cached(builtin_library_path(), "the built-in library",
+                                        lambda: __import__("lwbc.motion.builtin", fromlist=["x"]).builtin_motions()), "builtin"
+        elif part.startswith("bvh:"):
+            folder = Path(part[4:])
+            if not folder.is_dir():
+                raise LwbcError(f"{part}: no such BVH folder")
+            path = _build_cached(bvh_library_path(folder), f"the BVH clips of {folder}",
+                                 lambda: _bvh_folder_motions(folder))
+            ident = f"bvh:{folder.name}"
+        else:
+            path, ident = Path(part), part
+            if not path.exists():
+                raise LwbcError(f"{part}: no such motion library (give a file written by `lwbc motion build`, "
+                                "'builtin' or 'bvh:DIR')")
+        library = load_motion_library(path)
+        if library.num_dof != 27:
+            raise LwbcError(f"{part}: the teacher tracks the 27-DoF G1, this library has {library.num_dof} DoF")
+        version = library.build_config.get("generator_version") if isinstance(library.build_config, dict) else None
+        ids.append(ident if version is None else f"{ident}@{version}")
+        clips.extend(library.clips)
+    names = [c.name for c in clips]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise LwbcError(f"{motions}: clip names occur in more than one library: {', '.join(duplicates)}")
+    return clips, ",".join(ids)
 
 
 def emit_result(result: dict, as_json: bool) -> int:
@@ -65,7 +125,7 @@ def emit_result(result: dict, as_json: bool) -> int:
 
 
 def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: Path,
-                      init_from: str | None = None) -> tuple[list[dict], Path]:
+                      init_from: str | None = None, cpu_budget_s: float | None = None) -> tuple[list[dict], Path]:
     """Shared driver of the train commands: refuse to overwrite a run, resume one on request,
     train to ``iterations`` in total, export the inference checkpoint, release the simulator.
 
@@ -93,15 +153,17 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
                 raise LwbcError(f"--init-from {source}: no such training state")
             trainer.warm_start(source)
             print(f"warm-started from {source} at iteration {trainer.iteration}", file=sys.stderr)
-        history = trainer.train(iterations)
+        history = trainer.train(iterations) if cpu_budget_s is None else trainer.train(iterations,
+                                                                                        cpu_budget_s=cpu_budget_s)
         return history, trainer.export_policy(checkpoint_path)
     finally:
         trainer.close()
 
 
-def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int, seed: int,
+def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,
                       save_interval: int, no_randomization: bool = False, as_json: bool = False,
-                      init_from: str | None = None, ppo_overrides: dict | None = None) -> int:
+                      init_from: str | None = None, ppo_overrides: dict | None = None,
+                      preset: str = "paper", cpu_minutes: float | None = None) -> int:
     """Train (or continue training) the PPO teacher; returns the process exit status.
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
@@ -114,13 +176,19 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
         if value < (0 if name == "entropy_coef" else 1):
             raise LwbcError(f"{name} must be {'>= 0' if name == 'entropy_coef' else 'at least 1'}, got {value}")
     clips, motions_id = resolve_motions(motions)
-    cfg = make_teacher_train_cfg(num_envs=num_envs, seed=seed, randomize=not no_randomization,
+    if cpu_minutes is not None and not cpu_minutes > 0:
+        raise LwbcError(f"--cpu-minutes must be positive, got {cpu_minutes}")
+    if num_envs is not None and num_envs < 1:
+        raise LwbcError(f"--envs must be at least 1, got {num_envs}")
+    cfg = make_teacher_train_cfg(num_envs=num_envs or (256 if preset == "tracker" else 64), seed=seed,
+                                 randomize=not no_randomization, preset=preset,
                                  save_interval=save_interval, iterations=iterations, **(ppo_overrides or {}))
     out_dir = Path(out)
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
-    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt", init_from=init_from)
+    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt", init_from=init_from,
+                                      cpu_budget_s=None if cpu_minutes is None else 60.0 * cpu_minutes)
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
-              "keypoint_tracking": last.get("Reward/keypoint_tracking"),
-              "steps_per_s": last.get("steps_per_s")}
+              "keypoint_tracking": last.get("Reward/keypoint_tracking", last.get("Reward/body_pos")),
+              "steps_per_s": last.get("steps_per_s"), "cpu_s_total": last.get("cpu_s_total")}
     return emit_result(result, as_json)

@@ -19,6 +19,16 @@ walking episodes after about 0.7 s, before the policy could learn to step (measu
 first 250 PPO iterations), a choice motion trackers commonly make for the same reason. Time-outs: the clip
 ends (clips end cleanly, they do not loop) or the episode reaches ``episode_length_s``.
 
+Presets (``TaskCfg.preset``, tables in :mod:`lwbc.train.terms`): ``paper`` is everything
+above; ``tracker`` (``make_task_cfg(preset="tracker")``) tracks the pelvis as an anchor in
+position and orientation, the keypoints relative to it, all joints, root velocities and the
+feet (position, velocity, contact pattern), with penalties relative to the reference and the
+effort penalties phased in; it terminates on per-body height errors (hands looser), tilt
+relative to the reference, heading and anchor drift; its observation adds the full 27-joint
+reference and the anchor's reference pose (``TRACKER_REFERENCE_LAYOUT``); all joints use 10 Hz
+PD loops with a per-joint action scale of 0.25 * effort limit / kp; start phases are drawn
+where the policy fails (:mod:`lwbc.train.sampling`).
+
 Curriculum: worlds draw hard clips with probability ``level`` (0 at the start, so only easy
 clips). After every ``curriculum_window`` finished episodes, if at least 80 % of them ended
 without termination and their mean keypoint-tracking reward per step is at least 0.6, the
@@ -33,13 +43,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lwbc.errors import LwbcError
+from lwbc.errors import LwbcError, choices_message
 from lwbc.robot.joints import HIP_JOINTS, JOINT_NAMES_27, LEG_JOINTS, UPPER_BODY_COMMAND_JOINTS
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
+from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS
 from lwbc.sim.observations import quat_to_rotmat
 from lwbc.sim.randomization import RandomizationCfg, make_randomization_cfg
 from lwbc.train import rewards as R
+from lwbc.train import terms as TM
 from lwbc.train.reference import ClipLike, ReferenceMotions
+from lwbc.train.sampling import PhaseSampler
 
 REFERENCE_OFFSETS_S: tuple[float, ...] = (0.02, 0.1, 0.2, 0.3, 0.4, 0.5)
 """Look-ahead of the 6 reference keypoint frames in the teacher observation."""
@@ -68,19 +81,70 @@ class TaskCfg:
     curriculum_step: float = 0.2
     curriculum_max_level: float = 0.5
     reward_weights: tuple[tuple[str, float], ...] = tuple(R.REWARD_WEIGHTS.items())
+    """Weights of the preset's reward terms (every term of the preset, by name)."""
+    preset: str = "paper"
+    """Reward and termination tables (:mod:`lwbc.train.terms`): ``paper`` or ``tracker``."""
+    observation: str = "paper"
+    """Teacher observation set: ``paper`` (316 dims) or ``tracker`` (379: full joint and anchor reference)."""
+    leg_natural_freq_hz: float = 30.0
+    """Natural frequency of the leg PD loops (the upper body uses the model's 10 Hz)."""
+    action_scale_effort_fraction: float = 0.0
+    """When > 0, the residual scale of each joint is this fraction of effort limit / kp (rad);
+    0 uses ``action_scale_rad`` for every joint."""
+    penalty_ramp_env_steps: float = 0.0
+    """Regularisers rise linearly from 10 % to full weight over this many env steps (0: full from the start)."""
+    adaptive_sampling: bool = False
+    """Draw start phases where episodes fail (:class:`~lwbc.train.sampling.PhaseSampler`) instead of uniformly."""
+    terminate: bool = True
+    """Apply the preset's terminations (evaluation applies its own success rule and switches them off)."""
+    max_anchor_height_err_m: float = 0.25
+    max_foot_height_err_m: float = 0.25
+    max_hand_height_err_m: float = 0.4
+    max_gravity_err: float = 0.8
+    """Norm of the difference between the robot's and the reference's projected gravity."""
+    max_heading_err_rad: float = 0.8
+    max_anchor_drift_m: float = 0.5
+    """Horizontal distance of the pelvis from the reference pelvis (tracker preset)."""
 
     def __post_init__(self) -> None:
-        unknown = set(dict(self.reward_weights)) - set(R.REWARD_WEIGHTS)
-        if unknown:
-            raise LwbcError(f"unknown reward terms {sorted(unknown)}; valid: {', '.join(R.REWARD_WEIGHTS)}")
-        if self.action_scale_rad <= 0 or self.episode_length_s <= 0:
-            raise LwbcError("action_scale_rad and episode_length_s must be positive")
+        if self.preset not in TM.PRESETS:
+            raise LwbcError(choices_message("task preset", self.preset, TM.PRESETS))
+        if self.observation not in TEACHER_REFERENCE_LAYOUTS:
+            raise LwbcError(choices_message("teacher observation", self.observation, tuple(TEACHER_REFERENCE_LAYOUTS)))
+        table = TM.reward_table(self.preset)
+        names = set(dict(self.reward_weights))
+        if names != set(table):
+            unknown, missing = sorted(names - set(table)), sorted(set(table) - names)
+            raise LwbcError(f"reward weights of preset {self.preset!r}: unknown {unknown}, missing {missing}; "
+                            f"valid: {', '.join(table)}")
+        if self.action_scale_rad <= 0 or self.episode_length_s <= 0 or self.action_scale_effort_fraction < 0:
+            raise LwbcError("action_scale_rad and episode_length_s must be positive, action_scale_effort_fraction >= 0")
+        if self.leg_natural_freq_hz <= 0 or self.penalty_ramp_env_steps < 0:
+            raise LwbcError("leg_natural_freq_hz must be positive and penalty_ramp_env_steps >= 0")
 
 
-def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, **overrides: object) -> TaskCfg:
-    """The paper's task; ``randomize=False`` switches randomisation and pushes off."""
-    rand = make_randomization_cfg(enabled=randomize)
-    return TaskCfg(num_envs=num_envs, seed=seed, randomization=rand, **overrides)  # type: ignore[arg-type]
+TRACKER_JOINT_OFFSET_RAD = (-0.01, 0.01)
+"""Calibration-offset randomisation of the tracker preset: at ±0.05 rad and leg gains of 30 Hz
+the offset was an unobserved bias of up to ±45 N m; ±0.01 rad at 10 Hz is about ±1 N m."""
+
+
+def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, preset: str = "paper",
+                  **overrides: object) -> TaskCfg:
+    """The tracking task; ``preset`` ``paper`` (the paper's MDP) or ``tracker`` (see the module doc);
+    ``randomize=False`` switches randomisation and pushes off."""
+    if preset == "tracker":
+        rand = make_randomization_cfg(enabled=randomize, default_joint_pos_offset_rad=TRACKER_JOINT_OFFSET_RAD)
+        base: dict[str, object] = dict(
+            preset="tracker", observation="tracker", leg_natural_freq_hz=10.0, action_scale_effort_fraction=0.25,
+            penalty_ramp_env_steps=2e7, adaptive_sampling=True, curriculum=False,
+            reward_weights=tuple((k, t.weight) for k, t in TM.TRACKER_REWARDS.items()))
+    elif preset == "paper":
+        rand, base = make_randomization_cfg(enabled=randomize), {}
+    else:
+        raise LwbcError(choices_message("task preset", preset, TM.PRESETS))
+    if "randomization" not in overrides:
+        base["randomization"] = rand
+    return TaskCfg(num_envs=num_envs, seed=seed, **{**base, **overrides})  # type: ignore[arg-type]
 
 
 @dataclass
@@ -101,16 +165,21 @@ class TrackingTask:
         self.cfg = cfg
         self.ref = ReferenceMotions(clips)
         self.sim = BatchedSim(make_sim_cfg(cfg.num_envs, seed=cfg.seed, threads=cfg.threads,
-                                           randomization=cfg.randomization))
+                                           randomization=cfg.randomization,
+                                           leg_natural_freq_hz=cfg.leg_natural_freq_hz))
         if self.sim.num_actions != len(JOINT_NAMES_27):
             raise LwbcError("the tracking task needs the 27-DoF G1")
         self.num_envs = n = cfg.num_envs
         self.num_actions = self.sim.num_actions
         self.dt_s = self.sim.dt_s
         self.weights = dict(cfg.reward_weights)
+        self.reward_terms = TM.reward_table(cfg.preset)
+        self.termination_terms = TM.termination_table(cfg.preset)
         self.rng = np.random.default_rng(cfg.seed + 7919)
         self.home = self.sim.home_joint_pos
         self.joint_lo, self.joint_hi = self.sim.joint_lower_rad, self.sim.joint_upper_rad
+        self.action_scale = self._action_scale(cfg)
+        """(27,) residual scale per joint (rad per raw unit)."""
         idx = {name: i for i, name in enumerate(JOINT_NAMES_27)}
         self.hip_index = np.array([idx[j] for j in HIP_JOINTS if "pitch" not in j])
         self.leg_index = np.array([idx[j] for j in LEG_JOINTS if idx[j] not in self.hip_index])
@@ -121,6 +190,9 @@ class TrackingTask:
             self.easy, self.hard = self.hard, self.easy
         self.level = 0.0 if cfg.curriculum and len(self.hard) else 1.0
         self._window: list[tuple[bool, float]] = []
+        self.sampler = PhaseSampler(self.ref.duration_s) if cfg.adaptive_sampling else None
+        self.env_steps_total = 0
+        """Env steps taken (all worlds), which the regularisers' phase-in follows."""
 
         self.ref_offset_w = np.zeros((n, 3))
         """(N, 3) shift added to every reference position (root, keypoints). Zero for the teacher;
@@ -129,11 +201,23 @@ class TrackingTask:
         self.time_s = np.zeros(n)
         self.episode_time_s = np.zeros(n)
         self.last_action = np.zeros((n, self.num_actions))
+        self.last_residual = np.zeros((n, self.num_actions))
         self.stance_time_s = np.zeros(n)
         self.episode_kp_reward = np.zeros(n)
         self.episode_steps = np.zeros(n, dtype=np.int64)
         self.episode_sums = {k: np.zeros(n) for k in self.weights}
         self.reset(np.arange(n))
+
+    def _action_scale(self, cfg: TaskCfg) -> np.ndarray:
+        if cfg.action_scale_effort_fraction > 0:
+            return cfg.action_scale_effort_fraction * self.sim._force_hi / self.sim._kp
+        return np.full(self.num_actions, cfg.action_scale_rad)
+
+    @property
+    def regulariser_scale(self) -> float:
+        """Phase-in factor of the regularisers: 0.1 at the start, 1 after ``penalty_ramp_env_steps``."""
+        ramp = self.cfg.penalty_ramp_env_steps
+        return 1.0 if ramp <= 0 else min(1.0, 0.1 + 0.9 * self.env_steps_total / ramp)
 
     # -- episodes ----------------------------------------------------------------------------
     def _draw_clips(self, k: int) -> np.ndarray:
@@ -147,13 +231,19 @@ class TrackingTask:
         ids = np.asarray(world_ids, dtype=np.int64)
         if len(ids) == 0:
             return
-        c = self._draw_clips(len(ids)) if clip is None else np.asarray(clip, dtype=np.int64)
-        if time_s is None:
-            # leave at least a second of motion ahead so an episode can earn tracking reward
-            latest = np.maximum(self.ref.duration_s[c] - 1.0, 0.0)
-            t = self.rng.random(len(ids)) * latest
+        # leave at least a second of motion ahead so an episode can earn tracking reward
+        latest_all = np.maximum(self.ref.duration_s - 1.0, 0.0)
+        if self.sampler is not None and clip is None and time_s is None:
+            allowed = None
+            if self.level < 1.0 and len(self.hard):
+                allowed = np.isin(np.arange(self.ref.num_clips), self.easy) | (self.level > 0)
+            c, t = self.sampler.sample(len(ids), self.rng, latest_all, allowed)
         else:
-            t = np.asarray(time_s, dtype=np.float64)
+            c = self._draw_clips(len(ids)) if clip is None else np.asarray(clip, dtype=np.int64)
+            if time_s is None:
+                t = self.rng.random(len(ids)) * latest_all[c]
+            else:
+                t = np.asarray(time_s, dtype=np.float64)
         f = self.ref.frame(c, t)
         self.ref_offset_w[ids] = 0.0
         qpos = np.concatenate([f.root_pos_w, f.root_quat_w, f.joint_pos], axis=1)
@@ -163,6 +253,7 @@ class TrackingTask:
         self.sim.reset(ids, qpos=qpos, qvel=qvel)
         self.clip[ids], self.time_s[ids], self.episode_time_s[ids] = c, t, 0.0
         self.last_action[ids] = 0.0
+        self.last_residual[ids] = 0.0
         self.stance_time_s[ids] = 0.0
         self.episode_kp_reward[ids] = 0.0
         self.episode_steps[ids] = 0
@@ -178,11 +269,19 @@ class TrackingTask:
         kp_w = np.stack(frames, axis=1) + self.ref_offset_w[:, None, None, :]  # (N, 6, 7, 3)
         rel = kp_w - sim.base_pos_w[:, None, None, :]
         kp_b = np.einsum("nji,nfkj->nfki", rot, rel)
-        cmd = self.ref.frame(self.clip, self.time_s).joint_pos[:, self.command_index] - self.home[self.command_index]
-        return np.concatenate([kp_b.reshape(self.num_envs, -1), cmd], axis=1)
+        now = self.ref.frame(self.clip, self.time_s)
+        cmd = now.joint_pos[:, self.command_index] - self.home[self.command_index]
+        parts = [kp_b.reshape(self.num_envs, -1), cmd]
+        if self.cfg.observation == "tracker":
+            nxt = self.ref.frame(self.clip, self.time_s + self.dt_s)
+            anchor_b = np.einsum("nji,nj->ni", rot, nxt.root_pos_w + self.ref_offset_w - sim.base_pos_w)
+            rel_rot = np.einsum("nji,njk->nik", rot, quat_to_rotmat(nxt.root_quat_w))
+            rot6d = rel_rot[:, :, :2].transpose(0, 2, 1).reshape(self.num_envs, 6)  # column x, then column y
+            parts += [nxt.joint_pos - self.home, nxt.joint_vel, anchor_b, rot6d]
+        return np.concatenate(parts, axis=1)
 
     def observation(self) -> np.ndarray:
-        """Teacher observation (N, 316) = [s_t | s_ref]."""
+        """Teacher observation [s_t | s_ref]: (N, 316) for the paper's set, (N, 379) for ``tracker``."""
         return np.concatenate([self.sim.teacher_state(), self.reference_obs()], axis=1).astype(np.float32)
 
     # -- step --------------------------------------------------------------------------------
@@ -192,7 +291,7 @@ class TrackingTask:
 
     def targets_from_action(self, action: np.ndarray) -> np.ndarray:
         """Absolute PD targets of a residual action (what the environment applies and students imitate)."""
-        targets = self.next_reference_joint_pos() + self.cfg.action_scale_rad * action
+        targets = self.next_reference_joint_pos() + self.action_scale * action
         return np.clip(targets, self.joint_lo, self.joint_hi)
 
     def step(self, action: np.ndarray) -> StepResult:
@@ -203,60 +302,49 @@ class TrackingTask:
         """Apply absolute PD targets (N, 27) (e.g. a student's), then as :meth:`step`."""
         targets = np.clip(np.asarray(targets, dtype=np.float64), self.joint_lo, self.joint_hi)
         applied = targets - self.home
+        residual = (targets - self.next_reference_joint_pos()) / self.action_scale
         info = self.sim.step(targets)
-        sim = self.sim
         self.time_s += self.dt_s
         self.episode_time_s += self.dt_s
+        self.env_steps_total += self.num_envs
         ref = self.ref.frame(self.clip, self.time_s)
-        ref_kp_w = ref.keypoint_pos_w + self.ref_offset_w[:, None, :]
-
-        kp_err = np.linalg.norm(sim.keypoint_pos_w - ref_kp_w, axis=-1)
-        fell = sim.base_pos_w[:, 2] < self.cfg.fall_height_m
-        tilted = sim.projected_gravity_b[:, 2] > self.cfg.max_tilt_gravity_z
-        height_err = np.abs(sim.keypoint_pos_w[..., 2] - ref_kp_w[..., 2])
-        lost = (height_err.max(axis=1) > self.cfg.max_keypoint_height_err_m) | (kp_err.mean(axis=1) > self.cfg.max_keypoint_err_m)
-        terminated = fell | tilted | lost | info.failed
+        ref_contact, ref_foot_vel = self.ref.foot_state(self.clip, self.time_s)
+        self.stance_time_s = R.update_stance_time(self.stance_time_s, self.sim.foot_contact_force, self.dt_s)
+        inputs = TM.StepInputs(self, self.sim, ref, self.ref_offset_w, ref_contact, ref_foot_vel, residual,
+                               self.last_residual, applied, self.last_action, self.stance_time_s, info.failed)
+        log: dict[str, float] = {}
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        for name, term in self.termination_terms.items():
+            hit = term(inputs, self.cfg)
+            log[f"Termination/{name}"] = float(np.mean(hit))
+            if self.cfg.terminate or name == "sim_failure":
+                terminated |= hit
+        inputs.terminated = terminated
         time_out = ~terminated & ((self.time_s >= self.ref.duration_s[self.clip])
                                   | (self.episode_time_s >= self.cfg.episode_length_s))
 
-        self.stance_time_s = R.update_stance_time(self.stance_time_s, sim.foot_contact_force, self.dt_s)
-        terms = {
-            "lin_vel_z": R.compute_lin_vel_z(sim.base_lin_vel_b),
-            "ang_vel_xy": R.compute_ang_vel_xy(sim.base_ang_vel_b),
-            "joint_torque": R.compute_joint_torque(sim.actuator_torque),
-            "joint_acc": R.compute_joint_acc(sim.joint_acc),
-            "action_rate": R.compute_action_rate(applied, self.last_action),
-            "energy": R.compute_energy(sim.actuator_torque, sim.joint_vel),
-            "termination": R.compute_termination(terminated),
-            "joint_limit": R.compute_joint_limit(sim.joint_pos, self.joint_lo, self.joint_hi),
-            "orientation": R.compute_orientation(sim.projected_gravity_b),
-            "feet_slide": R.compute_feet_slide(sim.foot_contact_force, sim.foot_lin_vel_w),
-            "hip_deviation": R.compute_joint_deviation(sim.joint_pos, self.home, self.hip_index),
-            "leg_deviation": R.compute_joint_deviation(sim.joint_pos, self.home, self.leg_index),
-            "keypoint_tracking": R.compute_keypoint_tracking(sim.keypoint_pos_w, ref_kp_w),
-            "joint_tracking": R.compute_joint_tracking(sim.joint_pos, ref.joint_pos),
-            "single_stance": R.compute_single_stance(self.stance_time_s, ref.keypoint_pos_w[:, 5:7, 2]),
-        }
         reward = np.zeros(self.num_envs)
-        log: dict[str, float] = {}
-        for name, value in terms.items():
-            weighted = self.weights[name] * value
-            reward += weighted
+        ramp = self.regulariser_scale
+        values: dict[str, np.ndarray] = {}
+        for name, term in self.reward_terms.items():
+            values[name] = value = term.func(inputs)
+            reward += self.weights[name] * (ramp if term.regulariser else 1.0) * value
             self.episode_sums[name] += value
             log[f"Reward/{name}"] = float(np.mean(value))
         # rewards are per control step; scale by dt so returns do not depend on the control rate
         reward *= self.dt_s
         self.last_action = applied
-        self.episode_kp_reward += terms["keypoint_tracking"]
+        self.last_residual = residual
+        # the curriculum's tracking criterion: the preset's keypoint kernel
+        self.episode_kp_reward += values["keypoint_tracking" if "keypoint_tracking" in values else "body_pos"]
         self.episode_steps += 1
 
         done = terminated | time_out
         done_ids = np.flatnonzero(done)
         log.update(self._finish_episodes(done_ids, terminated))
-        log["Task/mean_keypoint_err_m"] = float(kp_err.mean())
-        log["Termination/fall"] = float(fell.mean())
-        log["Termination/tilt"] = float(tilted.mean())
-        log["Termination/tracking_lost"] = float(lost.mean())
+        log["Task/mean_keypoint_err_m"] = float(np.linalg.norm(self.sim.keypoint_pos_w - inputs.ref_kp_w,
+                                                               axis=-1).mean())
+        log["Task/regulariser_scale"] = ramp
         log["Task/sim_failures_total"] = float(info.failures_total)
         self.reset(done_ids)
         return StepResult(obs=self.observation(), reward=reward, terminated=terminated,
@@ -266,6 +354,8 @@ class TrackingTask:
         out: dict[str, float] = {"Curriculum/level": self.level}
         if len(ids) == 0:
             return out
+        if self.sampler is not None:
+            self.sampler.record(self.clip[ids], self.time_s[ids], terminated[ids])
         for w in ids:
             if self.ref.difficulty[self.clip[w]] == "easy" or self.level > 0:
                 steps = max(int(self.episode_steps[w]), 1)
@@ -287,12 +377,15 @@ class TrackingTask:
         arrays = {"clip": self.clip, "time_s": self.time_s, "episode_time_s": self.episode_time_s,
                   "ref_offset_w": self.ref_offset_w,
                   "last_action": self.last_action, "stance_time_s": self.stance_time_s,
-                  "episode_kp_reward": self.episode_kp_reward, "episode_steps": self.episode_steps}
+                  "episode_kp_reward": self.episode_kp_reward, "episode_steps": self.episode_steps,
+                  "last_residual": self.last_residual}
+        if self.sampler is not None:
+            arrays["sampler_failures"] = self.sampler.get_state()
         arrays.update({f"sum_{k}": v for k, v in self.episode_sums.items()})
         sim_arrays, sim_json = self.sim.get_state()
         arrays.update({f"sim_{k}": v for k, v in sim_arrays.items()})
         meta = {"level": self.level, "window": self._window, "rng": self.rng.bit_generator.state,
-                "sim": json.loads(sim_json)}
+                "sim": json.loads(sim_json), "env_steps_total": self.env_steps_total}
         return {k: np.array(v, copy=True) for k, v in arrays.items()}, json.dumps(meta)
 
     def set_state(self, arrays: dict[str, np.ndarray], meta_json: str) -> None:
@@ -302,6 +395,11 @@ class TrackingTask:
                   "episode_kp_reward", "episode_steps"):
             # states saved before the relative-tracking offset existed had it at zero
             getattr(self, k)[...] = arrays[k] if k in arrays or k != "ref_offset_w" else 0.0
+        # states written before the tracker preset had no residual history (it is zero at a reset)
+        self.last_residual[...] = arrays.get("last_residual", 0.0)
+        if self.sampler is not None:
+            self.sampler.set_state(np.asarray(arrays["sampler_failures"]))
+        self.env_steps_total = int(meta.get("env_steps_total", 0))
         for k, v in self.episode_sums.items():
             v[...] = arrays[f"sum_{k}"]
         self.level = float(meta["level"])

@@ -61,13 +61,29 @@ class TeacherTrainCfg:
     torch_threads: int = 0
     """Threads for PPO's updates; 0 uses every core (the simulator is idle during updates, and
     measured on 2 cores the update is about three quarters of an iteration on one thread)."""
+    collect_torch_threads: int = 0
+    """Threads for the policy's forward passes while collecting; 0 keeps ``torch_threads``. One
+    thread leaves the cores to MuJoCo's pool: with two, torch and the pool contend."""
+    schedule: str = "adaptive"
+    """rsl-rl's learning-rate schedule: ``adaptive`` (on ``desired_kl``) or ``fixed``."""
+    std_range: tuple[float, float] = (1e-6, 1e6)
+    """Clamp of the action noise std (rsl-rl's ``std_range``), so exploration cannot run away."""
 
 
-def make_teacher_train_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True,
+def make_teacher_train_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, preset: str = "paper",
                            **overrides: object) -> TeacherTrainCfg:
-    """Default teacher configuration for this CPU machine."""
-    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize)
-    return TeacherTrainCfg(task=task, **overrides)  # type: ignore[arg-type]
+    """Teacher configuration for this CPU machine: the paper's MDP (``paper``) or the ``tracker``
+    preset (its task, 8 steps per world and update, fixed learning rate 3e-4, 3 x 4 updates,
+    initial std 1.0 clamped to [0.05, 1.2], torch on one thread while collecting)."""
+    if preset == "tracker" and num_envs == 64:
+        num_envs = 256
+    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize, preset=preset)
+    base: dict[str, object] = {}
+    if preset == "tracker":
+        base = dict(num_steps_per_env=8, init_noise_std=1.0, learning_rate=3e-4, schedule="fixed",
+                    num_learning_epochs=3, num_mini_batches=4, entropy_coef=0.001, std_range=(0.05, 1.2),
+                    collect_torch_threads=1)
+    return TeacherTrainCfg(task=task, **{**base, **overrides})  # type: ignore[arg-type]
 
 
 def runner_cfg(cfg: TeacherTrainCfg) -> dict:
@@ -87,11 +103,12 @@ def runner_cfg(cfg: TeacherTrainCfg) -> dict:
             "class_name": "rsl_rl.algorithms:PPO", "learning_rate": cfg.learning_rate,
             "num_learning_epochs": cfg.num_learning_epochs, "num_mini_batches": cfg.num_mini_batches,
             "entropy_coef": cfg.entropy_coef, "gamma": cfg.gamma, "lam": cfg.lam,
-            "desired_kl": cfg.desired_kl, "schedule": "adaptive", "max_grad_norm": 1.0,
+            "desired_kl": cfg.desired_kl, "schedule": cfg.schedule, "max_grad_norm": 1.0,
             "symmetry_cfg": symmetry,
         },
         "actor": {**model, "distribution_cfg": {"class_name": "rsl_rl.modules:GaussianDistribution",
-                                                "init_std": cfg.init_noise_std}},
+                                                "init_std": cfg.init_noise_std,
+                                                "std_range": list(cfg.std_range)}},
         "critic": dict(model),
         "logger": "tensorboard",
         "check_for_nan": True,
@@ -109,6 +126,75 @@ def _learning_config(config: dict) -> dict:
     """The configuration minus what may change on resume without changing the learning:
     the total number of iterations (a run can be extended) and the checkpoint interval."""
     return {k: v for k, v in config.items() if k not in ("iterations", "save_interval")}
+
+
+def upgrade_config(saved: dict, defaults: dict) -> dict:
+    """A saved configuration with the fields added since it was written filled in from ``defaults``
+    (the values that reproduce the old behaviour), so older training states keep resuming."""
+    out = dict(saved)
+    for key, value in defaults.items():
+        if key not in out:
+            out[key] = value
+        elif isinstance(value, dict) and isinstance(out[key], dict):
+            out[key] = upgrade_config(out[key], value)
+    return out
+
+
+LEGACY_DEFAULTS: dict = {}
+"""Filled lazily: the JSON of the default (paper) configuration, whose new fields keep the old behaviour."""
+
+
+def _upgraded(saved: dict) -> dict:
+    if not LEGACY_DEFAULTS:
+        LEGACY_DEFAULTS.update(cfg_to_json(TeacherTrainCfg()))
+    return upgrade_config(saved, LEGACY_DEFAULTS)
+
+
+def check_finite(alg: object) -> None:
+    """Stop training with one message when an update produced a NaN or inf parameter (rsl-rl's
+    ``check_for_nan`` only guards its own loop, which lwbc does not use)."""
+    for net_name in ("actor", "critic"):
+        for name, param in getattr(alg, net_name).named_parameters():
+            if not torch.isfinite(param).all():
+                raise LwbcError(f"PPO update produced non-finite values in {net_name}.{name}; "
+                                "lower the learning rate or resume from an earlier training state")
+
+
+JOINT_GROUPS: dict[str, tuple[int, ...]] = {}
+"""Action indices of the legs, waist and arms (for per-group std logging); filled on first use."""
+
+
+def _joint_groups() -> dict[str, tuple[int, ...]]:
+    if not JOINT_GROUPS:
+        from lwbc.robot.joints import JOINT_NAMES_27, LEG_JOINTS
+
+        JOINT_GROUPS["legs"] = tuple(i for i, j in enumerate(JOINT_NAMES_27) if j in LEG_JOINTS)
+        JOINT_GROUPS["waist"] = tuple(i for i, j in enumerate(JOINT_NAMES_27) if j.startswith("waist"))
+        JOINT_GROUPS["arms"] = tuple(i for i in range(len(JOINT_NAMES_27))
+                                     if i not in JOINT_GROUPS["legs"] and i not in JOINT_GROUPS["waist"])
+    return JOINT_GROUPS
+
+
+def standard_tags(alg: object, logs: dict[str, list[float]], fps: float, task: TrackingTask) -> dict[str, float]:
+    """rsl-rl's usual TensorBoard tags (so lwbc runs overlay with other rsl-rl runs), the
+    learning rate and the action noise per joint group."""
+    dist = alg.actor.distribution  # type: ignore[attr-defined]
+    if hasattr(dist, "std_param"):
+        std = dist.std_param.detach().clamp(*dist.std_range).numpy()
+    else:
+        std = dist.log_std_param.detach().clamp(*dist.log_std_range).exp().numpy()
+    out = {"Loss/learning_rate": float(alg.learning_rate), "Policy/mean_std": float(std.mean()),  # type: ignore[attr-defined]
+           "Perf/total_fps": float(fps)}
+    for group, index in _joint_groups().items():
+        out[f"Policy/std_{group}"] = float(std[list(index)].mean())
+    if "/Episode/length_s" in logs:
+        out["Train/mean_episode_length"] = float(np.mean(logs["/Episode/length_s"])) / task.dt_s
+    reward_terms = [v for k, v in logs.items() if k.startswith("/Reward/")]
+    if reward_terms:
+        weights = task.weights
+        out["Train/mean_reward"] = float(sum(weights[k[len("/Reward/"):]] * np.mean(v) for k, v in logs.items()
+                                             if k.startswith("/Reward/")) * task.dt_s)
+    return out
 
 
 class TeacherTrainer:
@@ -178,7 +264,7 @@ class TeacherTrainer:
         """Restore a training state written by :meth:`save` (same configuration)."""
         path = Path(path)
         state = self._read_state(path)
-        if _learning_config(json.loads(state["config_json"])) != _learning_config(cfg_to_json(self.cfg)):
+        if _learning_config(_upgraded(json.loads(state["config_json"]))) != _learning_config(cfg_to_json(self.cfg)):
             raise LwbcError(f"{path}: was written with a different configuration; resume with the same options")
         self._restore(state, task=True)
         self.parents = json.loads(state.get("parents_json", "[]"))
@@ -193,7 +279,7 @@ class TeacherTrainer:
         """
         path = Path(path)
         state = self._read_state(path)
-        parent_cfg = json.loads(state["config_json"])
+        parent_cfg = _upgraded(json.loads(state["config_json"]))
         if parent_cfg["hidden_dims"] != list(self.cfg.hidden_dims):
             raise LwbcError(f"{path}: network {parent_cfg['hidden_dims']} differs from this run's "
                             f"{list(self.cfg.hidden_dims)}; a warm start keeps the network")
@@ -219,17 +305,29 @@ class TeacherTrainer:
         return latest_state(self.out_dir)
 
     # -- training ----------------------------------------------------------------------------
-    def train(self, iterations: int, progress: bool = True) -> list[dict]:
-        """Run PPO iterations up to ``iterations`` in total, saving every ``save_interval``."""
+    def train(self, iterations: int, progress: bool = True, cpu_budget_s: float | None = None) -> list[dict]:
+        """Run PPO iterations up to ``iterations`` in total, saving every ``save_interval``.
+
+        ``cpu_budget_s`` stops earlier, after the iteration at which this process has used that
+        much CPU time in this call (all threads), and saves: A/B runs compare at equal CPU time."""
         runner, alg = self.runner, self.runner.alg
         alg.train_mode()
         runner.logger.init_logging_writer()
         obs = self.env.get_observations()
         start_iteration, t_start = self.iteration, time.time()
         steps_per_iteration = self.cfg.num_steps_per_env * self.env.num_envs
+        from lwbc.sim.batch import available_cores
+
+        update_threads = self.cfg.torch_threads or available_cores()
+        collect_threads = self.cfg.collect_torch_threads or update_threads
+        track_key = "Reward/keypoint_tracking" if "keypoint_tracking" in self.task.weights else "Reward/body_pos"
+        track_label = "kp" if track_key.endswith("keypoint_tracking") else "body"
+        cpu_mark = cpu_start = time.process_time()
+        cpu_total = float(self.history[-1].get("cpu_s_total", 0.0)) if self.history else 0.0
         while self.iteration < iterations:
             t0 = time.time()
             logs: dict[str, list[float]] = {}
+            torch.set_num_threads(collect_threads)
             with torch.inference_mode():
                 for _ in range(self.cfg.num_steps_per_env):
                     actions = alg.act(obs)
@@ -239,14 +337,19 @@ class TeacherTrainer:
                         logs.setdefault(k, []).append(float(v))
                 alg.compute_returns(obs)
             t_collect = time.time() - t0
+            torch.set_num_threads(update_threads)
             with redirect_stdout(sys.stderr):
                 losses = alg.update()
+            check_finite(alg)
             t_learn = time.time() - t0 - t_collect
             self.iteration += 1
             row = {"iteration": self.iteration, "steps_per_s": steps_per_iteration / (t_collect + t_learn),
-                   "collect_s": t_collect, "learn_s": t_learn, **{f"Loss/{k}": float(v) for k, v in losses.items()},
-                   **{k.lstrip("/"): float(np.mean(v)) for k, v in logs.items()}}
+                   "collect_s": t_collect, "learn_s": t_learn, "cpu_s_total": cpu_total + time.process_time() - cpu_mark,
+                   **{f"Loss/{k}": float(v) for k, v in losses.items()},
+                   **{k.lstrip("/"): float(np.mean(v)) for k, v in logs.items()},
+                   **standard_tags(alg, logs, steps_per_iteration / (t_collect + t_learn), self.task)}
             self.history.append(row)
+            cpu_total, cpu_mark = row["cpu_s_total"], time.process_time()
             writer = runner.logger.writer
             if writer is not None:
                 for k, v in row.items():
@@ -257,11 +360,14 @@ class TeacherTrainer:
                 eta_s = (time.time() - t_start) / done * (iterations - self.iteration)
                 print(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:7.0f} steps/s  "
                       f"ep_len {row.get('Episode/length_s', float('nan')):5.2f} s  "
-                      f"kp {row['Reward/keypoint_tracking']:.3f}  joint {row['Reward/joint_tracking']:.3f}  "
+                      f"{track_label} {row[track_key]:.3f}  reward {row.get('Train/mean_reward', float('nan')):.3f}  "
                       f"term {row.get('Episode/termination_rate', float('nan')):.2f}  "
                       f"level {row['Curriculum/level']:.1f}  ETA {eta_s / 60:6.1f} min", file=sys.stderr, flush=True)
-            if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations:
+            over_budget = cpu_budget_s is not None and time.process_time() - cpu_start >= cpu_budget_s
+            if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations or over_budget:
                 self.save()
+            if over_budget:
+                break
         if runner.logger.writer is not None:
             runner.logger.writer.flush()
         return self.history
@@ -275,16 +381,20 @@ class TeacherTrainer:
         from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
         from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
 
-        arch = make_teacher_cfg(hidden=self.cfg.hidden_dims)
+        from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS, size
+
+        reference_layout = TEACHER_REFERENCE_LAYOUTS[self.cfg.task.observation]
+        arch = make_teacher_cfg(hidden=self.cfg.hidden_dims, reference_dim=size(reference_layout))
         actor = TeacherActor(arch)
         state = {k: v for k, v in self.runner.alg.actor.state_dict().items() if not k.startswith("distribution")}
         actor.load_state_dict(state, strict=True)
         train_config = {**cfg_to_json(self.cfg), "iteration": self.iteration, "motions": self.motions_id,
                         "warm_started_from": self.parents,
                         "action_parameterisation": "reference_joint_pos + action_scale * raw"}
-        meta = make_meta("teacher", arch.to_dict(), make_contract(action_scale=self.cfg.task.action_scale_rad,
-                                                                  action_offset="reference_joint_pos"),
-                         train_config=train_config)
+        contract = make_contract(action_scale=tuple(float(x) for x in self.task.action_scale),
+                                 action_offset="reference_joint_pos", reference_layout=reference_layout,
+                                 leg_natural_freq_hz=self.cfg.task.leg_natural_freq_hz)
+        meta = make_meta("teacher", arch.to_dict(), contract, train_config=train_config)
         return save_checkpoint(path, actor, meta)
 
     def close(self) -> None:

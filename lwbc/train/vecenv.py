@@ -45,7 +45,8 @@ class TrackingVecEnv(VecEnv):
         self.task.close()
 
 
-_OBS_PERM, _OBS_SIGN = teacher_obs_mirror()
+_OBS_MIRRORS = {len(perm): (perm, sign) for perm, sign in (teacher_obs_mirror(o) for o in ("paper", "tracker"))}
+"""Mirror map of each teacher observation set, by its width (316 paper, 379 tracker)."""
 _ACT_PERM, _ACT_SIGN = action_mirror()
 
 
@@ -54,8 +55,9 @@ def mirror_augmentation(env: VecEnv | None = None, obs: TensorDict | None = None
     """rsl-rl symmetry function: returns [original; mirrored] observations and actions."""
     out_obs = None
     if obs is not None:
-        perm = torch.as_tensor(_OBS_PERM)
-        sign = torch.as_tensor(_OBS_SIGN, dtype=obs["policy"].dtype)
+        obs_perm, obs_sign = _OBS_MIRRORS[obs["policy"].shape[-1]]
+        perm = torch.as_tensor(obs_perm)
+        sign = torch.as_tensor(obs_sign, dtype=obs["policy"].dtype)
         groups = {k: torch.cat([v, v[..., perm] * sign], dim=0) for k, v in obs.items()}
         out_obs = TensorDict(groups, batch_size=[obs.batch_size[0] * 2])
     out_act = None

@@ -1,0 +1,141 @@
+"""The tracker preset: observation, mirror map, terminations, adaptive sampling, training and export."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lwbc.errors import LwbcError
+from lwbc.robot.joints import POLAR_SIGN
+from lwbc.sim.layout import TRACKER_REFERENCE_LAYOUT, offsets
+from lwbc.train.mirror import teacher_obs_mirror
+from lwbc.train.sampling import PhaseSampler
+from lwbc.train.task import TrackingTask, make_task_cfg
+from lwbc.train.teacher import TeacherTrainer, cfg_to_json, check_finite, make_teacher_train_cfg, upgrade_config
+
+
+def test_tracker_observation_has_the_documented_width_and_an_involutive_mirror() -> None:
+    """379 dims; mirroring twice is the identity."""
+    perm, sign = teacher_obs_mirror("tracker")
+    assert len(perm) == 379 and sorted(perm) == list(range(379))
+    x = np.random.default_rng(0).normal(size=379)
+    assert np.allclose((x[perm] * sign)[perm] * sign, x)
+
+
+def test_anchor_rotation_mirror_rule_equals_mirroring_the_rotation() -> None:
+    """The 6-D block of M R M (M = diag(1, -1, 1)) is the mirror map applied to R's block."""
+    from scipy.spatial.transform import Rotation
+
+    perm, sign = teacher_obs_mirror("tracker")
+    block = offsets(TRACKER_REFERENCE_LAYOUT)["anchor_rot6d_b"]
+    start = 175 + block.start
+    sub_perm, sub_sign = perm[start:start + 6] - start, sign[start:start + 6]
+    m = np.diag(POLAR_SIGN)
+    for r in Rotation.random(5, random_state=1).as_matrix():
+        six = r[:, :2].T.reshape(6)
+        mirrored = (m @ r @ m)[:, :2].T.reshape(6)
+        assert np.allclose(six[sub_perm] * sub_sign, mirrored)
+
+
+def test_phase_sampler_moves_starts_towards_failing_phases() -> None:
+    """Failures at 3-4 s of clip 1 make that bin the most likely start; counts decay; state round-trips."""
+    sampler = PhaseSampler(np.array([5.0, 8.0]))
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        sampler.record(np.array([1, 0]), np.array([3.5, 1.0]), np.array([True, False]))
+    assert sampler.clip_probabilities()[1] == pytest.approx(0.75)  # half uniform, half by failures
+    bins = sampler.bin_probabilities(1)
+    assert bins.argmax() == 3 and bins[2] > bins[0]
+    clips, times = sampler.sample(400, rng, latest_start_s=np.array([4.0, 7.0]))
+    assert np.mean((clips == 1) & (times >= 3.0) & (times < 4.0)) > 0.35  # uniform would give 1 / 16
+    assert (times <= np.array([4.0, 7.0])[clips]).all()
+    before = sampler.failures.sum()
+    sampler.record(np.array([0]), np.array([1.0]), np.array([False]))
+    assert sampler.failures.sum() < before
+    other = PhaseSampler(np.array([5.0, 8.0]))
+    other.set_state(sampler.get_state())
+    assert np.array_equal(other.failures, sampler.failures)
+
+
+def test_standing_through_a_turn_ends_the_episode_on_heading(tiny_clips) -> None:
+    """A robot that holds still while its reference turns is terminated for heading, not left running."""
+    from lwbc.motion.library import MotionClip
+
+    base = tiny_clips[0]
+    n = len(base.joint_pos)
+    yaw = np.linspace(0.0, np.pi / 2, n)
+    quat = np.stack([np.cos(yaw / 2), np.zeros(n), np.zeros(n), np.sin(yaw / 2)], axis=1)
+    turning = MotionClip(**{**base.__dict__, "name": "turn", "root_quat_wxyz": quat})
+    # 30 Hz legs hold the home pose by PD alone (at the preset's 10 Hz the robot pitches over in ~1.3 s)
+    task = TrackingTask(make_task_cfg(num_envs=2, preset="tracker", randomize=False, leg_natural_freq_hz=30.0),
+                        [turning])
+    task.reset(np.arange(2), clip=np.zeros(2, dtype=np.int64), time_s=np.zeros(2))
+    heading = 0.0
+    for _ in range(int(n * 0.9)):
+        result = task.step_targets(np.tile(task.home, (2, 1)))
+        heading = max(heading, result.log["Termination/heading"])
+        if result.terminated.any():
+            break
+    assert result.terminated.all() and heading == 1.0
+    task.close()
+
+
+def test_tracker_task_rejects_weights_of_another_preset() -> None:
+    """A paper weight table given to the tracker preset names the unknown and missing terms."""
+    from lwbc.train.rewards import REWARD_WEIGHTS
+
+    with pytest.raises(LwbcError, match="missing"):
+        make_task_cfg(num_envs=1, preset="tracker", reward_weights=tuple(REWARD_WEIGHTS.items()))
+
+
+def test_configs_saved_before_the_new_fields_still_compare_equal() -> None:
+    """A saved paper configuration without the tracker-era fields upgrades to today's default."""
+    current = cfg_to_json(make_teacher_train_cfg())
+    old = json.loads(json.dumps(current))
+    for key in ("schedule", "std_range", "collect_torch_threads"):
+        old.pop(key)
+    for key in ("preset", "observation", "leg_natural_freq_hz", "adaptive_sampling"):
+        old["task"].pop(key)
+    assert upgrade_config(old, current) == current
+
+
+def test_non_finite_parameters_stop_training(tiny_clips, tmp_path) -> None:
+    """check_for_nan takes effect in lwbc's loop: a NaN weight raises one LwbcError."""
+    cfg = make_teacher_train_cfg(num_envs=4, preset="tracker", num_steps_per_env=4, num_mini_batches=1)
+    trainer = TeacherTrainer(cfg, tiny_clips, tmp_path / "run", "tiny")
+    check_finite(trainer.runner.alg)
+    with torch.no_grad():
+        next(trainer.runner.alg.actor.parameters()).view(-1)[0] = float("nan")
+    with pytest.raises(LwbcError, match="non-finite"):
+        check_finite(trainer.runner.alg)
+    trainer.close()
+
+
+def test_tracker_teacher_trains_logs_rsl_rl_tags_and_exports_its_contract(tiny_clips, tmp_path) -> None:
+    """One iteration: standard rsl-rl tags logged; the exported checkpoint records the 204-d reference,
+    10 Hz legs and per-joint action scales, and reproduces the actor's mean action."""
+    from lwbc.policies.checkpoint import build_module, read_checkpoint
+
+    cfg = make_teacher_train_cfg(num_envs=4, preset="tracker", num_steps_per_env=4, num_mini_batches=1)
+    trainer = TeacherTrainer(cfg, tiny_clips, tmp_path / "run", "tiny")
+    trainer.train(2, progress=False, cpu_budget_s=1e-9)
+    assert trainer.iteration == 1  # the CPU budget stops after the first iteration
+    row = trainer.history[-1]
+    for tag in ("Train/mean_reward", "Loss/learning_rate", "Policy/mean_std", "Perf/total_fps",
+                "Policy/std_legs", "cpu_s_total"):
+        assert tag in row, tag
+    assert row["Loss/learning_rate"] == pytest.approx(3e-4)
+    meta, state = read_checkpoint(trainer.export_policy(tmp_path / "teacher.pt"))
+    contract = meta["contract"]
+    assert contract["leg_natural_freq_hz"] == 10.0 and len(set(contract["action_scale"])) > 1
+    assert sum(n for _, n in contract["layouts"]["reference"]) == 204
+    module = build_module(meta, state)
+    obs = trainer.env.get_observations()
+    with torch.no_grad():
+        expected = trainer.runner.alg.actor(obs)
+        got = module(obs["policy"][:, :175], obs["policy"][:, 175:])
+    assert torch.allclose(got, expected, atol=1e-6)
+    trainer.close()
