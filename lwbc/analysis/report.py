@@ -26,6 +26,8 @@ BASE_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficult
                                  "terminated", "metric", "value")
 EXTRA_COLUMNS: tuple[str, ...] = ("experiment", "category")
 """Columns added for the paper's experiments; files written before them are read as ``tracking``."""
+FAILURE_COLUMNS: tuple[str, ...] = ("failure_reason", "failure_time_s")
+"""Columns added with failure reasons; older files read a failed episode's reason as ``unknown``."""
 GENERALIZATION_CATEGORIES: tuple[str, ...] = ("similar", "moderate", "different")
 PAPER_UNSEEN: dict[str, tuple[float, float, float]] = {"CLIP+CVAE": (80.92, 69.58, 54.62),
                                                        "CLIP+MLP": (80.62, 64.20, 50.28)}
@@ -76,15 +78,18 @@ def read_metrics_csv(path: Path) -> pd.DataFrame:
     try:
         rows = pd.read_csv(path, keep_default_na=False, dtype={"command": str, "item": str, "clip": str,
                                                                "experiment": str, "category": str,
-                                                               "difficulty": str, "episode": str})
+                                                               "difficulty": str, "episode": str,
+                                                               "failure_reason": str})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as err:
         raise LwbcError(f"{path}: cannot read the metrics file ({err})") from err
+    from lwbc.eval.results import normalise_rows
+
     columns = tuple(rows.columns)
-    if columns not in (BASE_COLUMNS, BASE_COLUMNS + EXTRA_COLUMNS):
+    if columns not in (BASE_COLUMNS, BASE_COLUMNS + EXTRA_COLUMNS, BASE_COLUMNS + FAILURE_COLUMNS + EXTRA_COLUMNS):
         raise LwbcError(f"{path}: not a metrics file of lwbc eval: columns {list(columns)}, expected "
-                        f"{list(BASE_COLUMNS)} optionally followed by {list(EXTRA_COLUMNS)}")
-    if "experiment" not in rows:
-        rows["experiment"], rows["category"] = "tracking", ""
+                        f"{list(BASE_COLUMNS)} optionally followed by {list(FAILURE_COLUMNS)} and "
+                        f"{list(EXTRA_COLUMNS)}")
+    rows = normalise_rows(rows, path)
     rows["experiment"] = rows["experiment"].replace("", "tracking")
     rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
     rows["seed"] = pd.to_numeric(rows["seed"], errors="coerce").fillna(-1).astype(int)
@@ -244,9 +249,10 @@ def ablation_table(result: ResultFolder) -> tuple[pd.DataFrame, list[str]]:
                      "whichever episodes computed it (n/a when none did)")
     else:
         notes.append("Stability: success over 1000 control steps in the `stability` experiment")
-    notes.append("Motion Quality: the `tracking` experiment's episodes; Imitation Loss: the checkpoint's "
+    notes.append("Motion Quality: the paper's motion quality (its definition, not the README's success rule) over "
+                 "the `tracking` experiment's episodes; Imitation Loss: the checkpoint's "
                  f"`train_config` ({' or '.join(IMITATION_LOSS_KEYS)})")
-    columns: dict[str, list[str]] = {"metric": ["Motion Quality", "Stability", "Imitation Loss"]}
+    columns: dict[str, list[str]] = {"metric": ["Motion Quality (paper)", "Stability", "Imitation Loss"]}
     for p in result.policies:
         name = p["name"]
         quality = tracking[(tracking["policy"] == name) & (tracking["metric"] == "motion_quality")]["value"]
@@ -256,26 +262,6 @@ def ablation_table(result: ResultFolder) -> tuple[pd.DataFrame, list[str]]:
     for model, values in PAPER_ABLATION.items():
         columns[f"{model} (paper)"] = list(values)
     return pd.DataFrame(columns), notes
-
-
-def tracking_table(result: ResultFolder) -> pd.DataFrame | None:
-    """Every tracking metric per policy and difficulty (plus all clips), mean [95 % CI]."""
-    rows = _experiment(result, "tracking")
-    if rows.empty:
-        return None
-    metrics = list(dict.fromkeys(rows["metric"]))
-    table = []
-    for p in result.policies:
-        mine = rows[rows["policy"] == p["name"]]
-        groups = [(d, g) for d, g in mine.groupby("difficulty", sort=True)] + [("all", mine)]
-        for difficulty, group in groups:
-            cells = {}
-            for metric in metrics:
-                values = group.loc[group["metric"] == metric, "value"]
-                cells[metric] = aggregate(values, percent=metric in ("success", "stability", "motion_quality"))
-            episodes = group["episode"].nunique()
-            table.append({"policy": p["name"], "difficulty": difficulty, "episodes": episodes, **cells})
-    return pd.DataFrame(table)
 
 
 def _ci_frame(rows: pd.DataFrame, metric: str, group_col: str) -> pd.DataFrame:
@@ -305,21 +291,6 @@ def paper_tables_section(result: ResultFolder) -> list[str]:
     frame, notes = ablation_table(result)
     lines += ["## Ablation", "", markdown_table(frame), ""] + [f"- {n}" for n in notes] + [""]
     return lines
-
-
-def tracking_section(result: ResultFolder) -> list[str]:
-    """Tracking metrics per difficulty and a motion-quality bar figure."""
-    from lwbc.analysis.plots import plot_metric_bars
-
-    table = tracking_table(result)
-    if table is None:
-        return ["## Tracking", "", "_Not in this result folder (no `tracking` episodes)._", ""]
-    lines = ["## Tracking (per difficulty)", "", markdown_table(table), ""]
-    rows = _experiment(result, "tracking")
-    metric = "motion_quality" if (rows["metric"] == "motion_quality").any() else str(rows["metric"].iloc[0])
-    png = plot_metric_bars(_ci_frame(rows, metric, "difficulty"), "difficulty", result.path / "tracking.png",
-                           f"Tracking: {metric} per difficulty", metric)
-    return lines + [f"![tracking]({png.name})", ""]
 
 
 def latent_section(result: ResultFolder) -> list[str]:
@@ -463,6 +434,8 @@ def comparisons_section(result: ResultFolder) -> list[str]:
 
 def build_report(result_dir: str | Path) -> Path:
     """Write ``report.md`` and its PNG figures into the result folder; return the report's path."""
+    from lwbc.analysis.tracking_tables import tracking_section
+
     result = read_result(result_dir)
     lines = header_section(result)
     for section in (paper_tables_section, comparisons_section, tracking_section, latent_section,
@@ -473,9 +446,10 @@ def build_report(result_dir: str | Path) -> Path:
     return out
 
 
-__all__ = ["BASE_COLUMNS", "EXTRA_COLUMNS", "GENERALIZATION_CATEGORIES", "PAPER_UNSEEN", "PAPER_ABLATION",
+__all__ = ["BASE_COLUMNS", "EXTRA_COLUMNS", "FAILURE_COLUMNS", "GENERALIZATION_CATEGORIES", "PAPER_UNSEEN",
+           "PAPER_ABLATION",
            "IMITATION_LOSS_KEYS", "ResultFolder", "read_metrics_csv", "read_result", "format_ci", "aggregate",
            "markdown_table", "imitation_loss", "header_section", "unseen_commands_table", "ablation_table",
-           "tracking_table", "paper_tables_section", "tracking_section",
+           "paper_tables_section",
            "latent_section", "interpolation_section", "transitions_section", "comparisons_section",
            "build_report"]

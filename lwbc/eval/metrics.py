@@ -1,35 +1,42 @@
-"""Per-episode evaluation metrics as pure functions of recorded trajectories.
+"""Per-episode evaluation metrics and THE success rule, as pure functions of recorded trajectories.
 
-Every function takes the arrays of one episode with a leading time axis T (control steps, 50 Hz)
-and returns one float. Keypoints are (T, K, 3) world positions in metres, joint angles (T, J) in
-radians. Reference arrays have the same shapes and are what the robot was asked to track at the
-same instants.
+Every function takes the arrays of one episode with a leading time axis T (control steps, 50 Hz).
+Keypoints are (T, 7, 3) world positions in metres in the order torso, left/right elbow,
+left/right hand, left/right foot (:data:`lwbc.robot.joints.KEYPOINT_NAMES`); roots (T, 3) pelvis
+positions; orientations (T, 4) pelvis quaternions (w, x, y, z); joint angles (T, J) radians.
+Reference arrays have the same shapes and are what the robot was asked to track at that instant.
 
-Definitions (the numbers in ``summary.json`` mean exactly this):
+**Success rule** (the only one; ``success`` in ``summary.json`` means exactly this): an episode
+succeeds when it reaches the end of its clip (or its planned length) and at no control step
 
-- **motion quality** (the paper's Table II footnote: "a weighted sum of keypoint and joint
-  errors, normalized by an exponential function to (0, 1]", with the reward table's kernels)::
+- the robot fell: pelvis below :data:`FALL_HEIGHT_M` or the base tilted more than
+  :data:`MAX_TILT_DEG` from upright (reason ``fall``);
+- the mean distance of the 7 keypoints to their references, world frame, exceeded
+  :data:`MAX_KEYPOINT_ERROR_M` (the PHC / ProtoMotions rule; reason ``lost tracking``);
+- the pelvis heading differed from the reference's by more than :data:`MAX_YAW_ERROR_DEG`
+  (reason ``heading lost``);
+- the simulator failed (NaN state or MuJoCo warning; reason ``simulator failure``).
 
-      quality = 0.5 * mean_t exp(-||p_t - p_ref,t||^2 / 2) + 0.5 * mean_t exp(-||theta_t - theta_ref,t||^2 / 4)
+Evaluation ends an episode at its first breach (:func:`judge_step`, with this priority when
+several happen in one step: simulator failure, fall, lost tracking, heading lost). There is no
+separate drift breach: a pelvis displaced by d moves every keypoint by about d, so the keypoint
+rule catches drift, and ``root_pos_error_m`` / ``root_pos_error_max_m`` report it. Episodes
+without a reference (text commands) can only fail by a fall or a simulator failure.
 
-  where ||p_t - p_ref,t||^2 sums the squared errors of all keypoints and ||theta - theta_ref||^2
-  those of all actuated joints; the two kernels are the teacher's tracking rewards
-  (:func:`lwbc.train.rewards.compute_keypoint_tracking` / ``compute_joint_tracking``), so 1 is
-  perfect tracking and the value falls towards 0 as either error grows.
-- **keypoint error (mm)**: mean over time and keypoints of the Euclidean distance, world frame
-  (global) or after subtracting each side's root position (root-relative: the pose error without
-  the drift of the whole body).
-- **joint error (rad)**: mean over time and joints of |theta - theta_ref|.
-- **velocity / acceleration error**: mean keypoint speed / acceleration error (m/s, m/s^2), from
-  finite differences of both trajectories.
-- **jerk (m/s^3)**: mean norm of the third finite difference of the robot's keypoints (smoothness;
-  needs no reference).
-- **foot sliding (m/s)**: mean horizontal speed of the feet while they are loaded (normal force
-  above :data:`FOOT_CONTACT_FORCE_N`), over all loaded foot-steps; 0 when no foot is loaded.
-- **success**: 1 when the episode reached its planned end without a termination (fall, tilt, lost
-  tracking, simulator failure), else 0.
-- **stability**: success over at least :data:`STABILITY_STEPS` control steps (the paper: "success
-  rate over 1000 steps under perturbations"); 0 for an episode that ran fewer steps.
+**Paper motion quality** (the paper's Table II footnote: "a weighted sum of keypoint and joint
+errors, normalized by an exponential function to (0, 1]", with its reward table's kernels)::
+
+    quality = 0.5 * mean_t exp(-||p_t - p_ref,t||^2 / 2) + 0.5 * mean_t exp(-||theta_t - theta_ref,t||^2 / 4)
+
+where the squared norms sum over all keypoints / all actuated joints. Its kernels are written out
+here (not taken from the training rewards) so the paper's definition stays fixed.
+
+Other definitions: keypoint errors are mean Euclidean distances (mm) over time and the chosen
+keypoints, world frame (global), after subtracting each side's pelvis (root-relative), or after
+also turning each side by minus its own heading (local: yaw-aligned root-relative); ``_max``
+variants take the worst frame. Root errors are horizontal (x, y). Velocities come from finite
+differences. Foot behaviour (:func:`compute_reference_contacts`, :func:`compute_robot_contacts`)
+is in the second half of the module.
 """
 
 from __future__ import annotations
@@ -37,13 +44,43 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.train.rewards import FOOT_CONTACT_FORCE_N, compute_joint_tracking, compute_keypoint_tracking
 
 STABILITY_STEPS = 1000
 """Control steps an episode must survive to count as stable (20 s at 50 Hz)."""
-
 QUALITY_KEYPOINT_WEIGHT = 0.5
-"""Weight of the keypoint kernel in motion quality (the joint kernel gets the rest)."""
+"""Weight of the keypoint kernel in the paper's motion quality (the joint kernel gets the rest)."""
+PAPER_KEYPOINT_SIGMA_SQ = 2.0
+"""The paper's keypoint-tracking kernel exp(-||p - p_ref||^2 / 2)."""
+PAPER_JOINT_SIGMA_SQ = 4.0
+"""The paper's joint-tracking kernel exp(-||theta - theta_ref||^2 / 4)."""
+
+FALL_HEIGHT_M = 0.35
+"""Pelvis height below which the robot has fallen."""
+MAX_TILT_DEG = 60.0
+"""Base tilt from upright beyond which the robot has fallen."""
+MAX_KEYPOINT_ERROR_M = 0.5
+"""Mean keypoint distance to the reference beyond which tracking is lost."""
+MAX_YAW_ERROR_DEG = 45.0
+"""Pelvis heading error beyond which the heading is lost."""
+
+REASON_SIM_FAILURE, REASON_FALL = "simulator failure", "fall"
+REASON_LOST_TRACKING, REASON_HEADING_LOST = "lost tracking", "heading lost"
+FAILURE_REASONS: tuple[str, ...] = (REASON_SIM_FAILURE, REASON_FALL, REASON_LOST_TRACKING, REASON_HEADING_LOST)
+"""Every failure reason, in the priority order of :func:`judge_step`."""
+
+HAND_KEYPOINTS: tuple[int, ...] = (3, 4)
+FOOT_KEYPOINTS: tuple[int, ...] = (5, 6)
+
+CONTACT_FORCE_N = 50.0
+"""A robot foot is in contact when its soles carry more than this normal force (15 % of the G1's weight)."""
+LOADED_FOOT_FORCE_N = 100.0
+"""A foot is loaded (its horizontal speed counts as sliding) above this normal force."""
+REF_CONTACT_HEIGHT_M = 0.025
+"""A reference foot keypoint (on the sole) is in contact below this height ..."""
+REF_CONTACT_SPEED_M_PER_S = 0.3
+"""... while moving slower than this horizontally."""
+MIN_SWING_STEPS = 2
+"""A touchdown needs at least this many control steps without contact before it (debounce)."""
 
 
 def _check_pair(name: str, value: np.ndarray, ref: np.ndarray, ndim: int) -> tuple[np.ndarray, np.ndarray]:
@@ -60,22 +97,97 @@ def _diff(x: np.ndarray, order: int, dt_s: float) -> np.ndarray:
     return np.diff(x, n=order, axis=0) / dt_s**order
 
 
+def _reduce(values: np.ndarray, reduce: str) -> float:
+    if reduce not in ("mean", "max"):
+        raise LwbcError(f"reduce must be 'mean' or 'max', got {reduce!r}")
+    return float(np.mean(values) if reduce == "mean" else np.max(values))
+
+
+# -- the success rule ------------------------------------------------------------------------------
+def yaw_rad(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Heading (rad, about world z) of orientations (..., 4)."""
+    q = np.asarray(quat_wxyz, np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def wrap_angle_rad(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped into [-pi, pi)."""
+    return (np.asarray(angle, np.float64) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def yaw_error_deg(quat_wxyz: np.ndarray, ref_quat_wxyz: np.ndarray) -> np.ndarray:
+    """(...,) absolute heading difference in degrees, wrapped (359 deg and 1 deg are 2 deg apart)."""
+    return np.degrees(np.abs(wrap_angle_rad(yaw_rad(quat_wxyz) - yaw_rad(ref_quat_wxyz))))
+
+
+def is_fallen(base_pos_w: np.ndarray, base_quat_wxyz: np.ndarray) -> np.ndarray:
+    """(...,) pelvis below :data:`FALL_HEIGHT_M` or tilted beyond :data:`MAX_TILT_DEG`."""
+    q = np.asarray(base_quat_wxyz, np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    up_z = 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)  # world z of the base's z axis = cos(tilt)
+    return (np.asarray(base_pos_w)[..., 2] < FALL_HEIGHT_M) | (up_z < np.cos(np.radians(MAX_TILT_DEG)))
+
+
+def mean_keypoint_distance_m(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray) -> np.ndarray:
+    """(...,) mean distance of the keypoints (..., K, 3) to their references, per frame (m)."""
+    return np.mean(np.linalg.norm(np.asarray(keypoint_pos_w) - np.asarray(ref_keypoint_pos_w), axis=-1), axis=-1)
+
+
+def judge_step(fallen: np.ndarray, keypoint_error_m: np.ndarray, yaw_err_deg: np.ndarray,
+               sim_failed: np.ndarray, with_reference: bool = True) -> np.ndarray:
+    """(N,) failure reason of each world at one step ('' where the rule holds); see the module doc."""
+    failed = np.asarray(sim_failed, bool)
+    out = np.full(failed.shape, "", dtype=object)
+    checks = [(failed, REASON_SIM_FAILURE), (np.asarray(fallen, bool), REASON_FALL)]
+    if with_reference:
+        checks += [(np.asarray(keypoint_error_m) > MAX_KEYPOINT_ERROR_M, REASON_LOST_TRACKING),
+                   (np.asarray(yaw_err_deg) > MAX_YAW_ERROR_DEG, REASON_HEADING_LOST)]
+    for breach, reason in reversed(checks):  # the highest priority is written last
+        out[breach] = reason
+    return out
+
+
+def first_failure(reasons: np.ndarray, dt_s: float) -> tuple[str, float]:
+    """(reason, time in s at the end of that step) of the first breach in (T,) reasons; ('', nan) if none."""
+    r = np.asarray(reasons, dtype=object)
+    hit = np.flatnonzero(r != "")
+    return ("", float("nan")) if len(hit) == 0 else (str(r[hit[0]]), float((hit[0] + 1) * dt_s))
+
+
+def compute_success(terminated: bool) -> float:
+    """1.0 when the episode ended without a breach of the success rule, else 0.0."""
+    return 0.0 if bool(terminated) else 1.0
+
+
+def compute_stability(terminated: bool, steps: int, required_steps: int = STABILITY_STEPS) -> float:
+    """1.0 when the episode survived at least ``required_steps`` control steps, else 0.0."""
+    return 1.0 if not bool(terminated) and int(steps) >= int(required_steps) else 0.0
+
+
+# -- tracking errors -------------------------------------------------------------------------------
 def compute_motion_quality(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
                            joint_pos: np.ndarray, ref_joint_pos: np.ndarray) -> float:
-    """Motion quality in (0, 1]: 0.5 mean keypoint kernel + 0.5 mean joint kernel (see module doc)."""
+    """The paper's motion quality in (0, 1] (see the module doc)."""
     kp, kp_ref = _check_pair("motion quality keypoints", keypoint_pos_w, ref_keypoint_pos_w, 3)
     q, q_ref = _check_pair("motion quality joints", joint_pos, ref_joint_pos, 2)
     if len(kp) != len(q):
         raise LwbcError(f"motion quality: {len(kp)} keypoint frames but {len(q)} joint frames")
-    kp_term = float(np.mean(compute_keypoint_tracking(kp, kp_ref)))
-    joint_term = float(np.mean(compute_joint_tracking(q, q_ref)))
+    kp_term = float(np.mean(np.exp(-np.sum((kp - kp_ref) ** 2, axis=(1, 2)) / PAPER_KEYPOINT_SIGMA_SQ)))
+    joint_term = float(np.mean(np.exp(-np.sum((q - q_ref) ** 2, axis=1) / PAPER_JOINT_SIGMA_SQ)))
     return QUALITY_KEYPOINT_WEIGHT * kp_term + (1.0 - QUALITY_KEYPOINT_WEIGHT) * joint_term
 
 
-def compute_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray) -> float:
-    """Mean keypoint distance to the reference, world frame, in millimetres."""
+def compute_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
+                              keypoints: tuple[int, ...] | None = None, reduce: str = "mean") -> float:
+    """Keypoint distance to the reference, world frame (mm): mean over time, or the worst frame's mean.
+
+    ``keypoints`` picks a subset (e.g. :data:`HAND_KEYPOINTS`); None uses all of them.
+    """
     kp, kp_ref = _check_pair("keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
-    return 1000.0 * float(np.mean(np.linalg.norm(kp - kp_ref, axis=-1)))
+    if keypoints is not None:
+        kp, kp_ref = kp[:, list(keypoints)], kp_ref[:, list(keypoints)]
+    return 1000.0 * _reduce(mean_keypoint_distance_m(kp, kp_ref), reduce)
 
 
 def compute_root_relative_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
@@ -84,6 +196,45 @@ def compute_root_relative_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keyp
     root, root_ref = _check_pair("root-relative keypoint error roots", root_pos_w, ref_root_pos_w, 2)
     kp, kp_ref = _check_pair("root-relative keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
     return compute_keypoint_error_mm(kp - root[:, None, :], kp_ref - root_ref[:, None, :])
+
+
+def _heading_frame(kp: np.ndarray, root: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Keypoints relative to the pelvis, turned by minus the pelvis heading (x forward, y left)."""
+    yaw = yaw_rad(quat)[:, None]
+    rel = kp - root[:, None, :]
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
+
+
+def compute_local_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
+                                    root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray,
+                                    root_quat_wxyz: np.ndarray, ref_root_quat_wxyz: np.ndarray) -> float:
+    """Mean keypoint distance in each side's own heading frame at its own pelvis (pose only, mm)."""
+    kp, kp_ref = _check_pair("local keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    root, root_ref = _check_pair("local keypoint error roots", root_pos_w, ref_root_pos_w, 2)
+    quat, quat_ref = _check_pair("local keypoint error orientations", root_quat_wxyz, ref_root_quat_wxyz, 2)
+    return compute_keypoint_error_mm(_heading_frame(kp, root, quat), _heading_frame(kp_ref, root_ref, quat_ref))
+
+
+def compute_root_position_error_m(root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray, reduce: str = "mean") -> float:
+    """Horizontal pelvis distance to the reference (m), mean over time or the worst frame."""
+    root, root_ref = _check_pair("root position error", root_pos_w, ref_root_pos_w, 2)
+    return _reduce(np.linalg.norm(root[:, :2] - root_ref[:, :2], axis=-1), reduce)
+
+
+def compute_root_yaw_error_deg(root_quat_wxyz: np.ndarray, ref_root_quat_wxyz: np.ndarray,
+                               reduce: str = "mean") -> float:
+    """Pelvis heading error (deg, wrapped), mean over time or the worst frame."""
+    quat, quat_ref = _check_pair("root yaw error", root_quat_wxyz, ref_root_quat_wxyz, 2)
+    return _reduce(yaw_error_deg(quat, quat_ref), reduce)
+
+
+def compute_root_velocity_error(root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray, dt_s: float) -> float:
+    """Mean pelvis linear velocity error (m/s, 3-D, finite differences); 0 for a single frame."""
+    root, root_ref = _check_pair("root velocity error", root_pos_w, ref_root_pos_w, 2)
+    if len(root) < 2:
+        return 0.0
+    return float(np.mean(np.linalg.norm(_diff(root, 1, dt_s) - _diff(root_ref, 1, dt_s), axis=-1)))
 
 
 def compute_joint_error_rad(joint_pos: np.ndarray, ref_joint_pos: np.ndarray) -> float:
@@ -118,9 +269,10 @@ def compute_jerk(keypoint_pos_w: np.ndarray, dt_s: float) -> float:
     return float(np.mean(np.linalg.norm(_diff(kp, 3, dt_s), axis=-1)))
 
 
+# -- foot behaviour --------------------------------------------------------------------------------
 def compute_foot_sliding(foot_lin_vel_w: np.ndarray, foot_contact_force_n: np.ndarray,
-                         force_threshold_n: float = FOOT_CONTACT_FORCE_N) -> float:
-    """Mean horizontal speed (m/s) of loaded feet; (T, F, 3) velocities, (T, F) normal forces."""
+                         force_threshold_n: float = LOADED_FOOT_FORCE_N) -> float:
+    """Loaded-foot slide: mean horizontal speed (m/s) of loaded feet; (T, F, 3) velocities, (T, F) forces."""
     vel, force = np.asarray(foot_lin_vel_w, np.float64), np.asarray(foot_contact_force_n, np.float64)
     if vel.ndim != 3 or vel.shape[-1] != 3 or force.shape != vel.shape[:2]:
         raise LwbcError(f"foot sliding: velocities must be (T, F, 3) and forces (T, F), got {vel.shape} "
@@ -131,19 +283,71 @@ def compute_foot_sliding(foot_lin_vel_w: np.ndarray, foot_contact_force_n: np.nd
     return float(np.mean(np.linalg.norm(vel[..., :2], axis=-1)[loaded]))
 
 
-def compute_success(terminated: bool) -> float:
-    """1.0 when the episode ended without a termination, else 0.0."""
-    return 0.0 if bool(terminated) else 1.0
+def compute_robot_contacts(foot_contact_force_n: np.ndarray) -> np.ndarray:
+    """(T, 2) left/right contact of the robot's feet from their normal forces (N)."""
+    return np.asarray(foot_contact_force_n, np.float64) > CONTACT_FORCE_N
 
 
-def compute_stability(terminated: bool, steps: int, required_steps: int = STABILITY_STEPS) -> float:
-    """1.0 when the episode survived at least ``required_steps`` control steps, else 0.0."""
-    return 1.0 if not bool(terminated) and int(steps) >= int(required_steps) else 0.0
+def compute_reference_contacts(foot_pos_w: np.ndarray, dt_s: float) -> np.ndarray:
+    """(T, 2) contact of the reference's feet: sole keypoint low and nearly still (horizontal speed).
+
+    ``foot_pos_w`` are the (T, 2, 3) left/right foot keypoints; a frame's speed is the backward
+    difference (forward at the first frame).
+    """
+    feet = np.asarray(foot_pos_w, np.float64)
+    if feet.ndim != 3 or feet.shape[1:] != (2, 3):
+        raise LwbcError(f"reference contacts: foot keypoints must be (T, 2, 3), got {feet.shape}")
+    speed = np.zeros(feet.shape[:2])
+    if len(feet) > 1:
+        step = np.linalg.norm(_diff(feet[..., :2], 1, dt_s), axis=-1)
+        speed[1:], speed[0] = step, step[0]
+    return (feet[..., 2] < REF_CONTACT_HEIGHT_M) & (speed < REF_CONTACT_SPEED_M_PER_S)
+
+
+def _contacts(contacts: np.ndarray) -> np.ndarray:
+    c = np.asarray(contacts, bool)
+    if c.ndim != 2 or c.shape[1] != 2 or len(c) < 1:
+        raise LwbcError(f"foot contacts must be (T >= 1, 2) left/right flags, got {c.shape}")
+    return c
+
+
+def compute_single_support_share(contacts: np.ndarray) -> float:
+    """Share of frames with exactly one foot in contact."""
+    return float(np.mean(_contacts(contacts).sum(axis=1) == 1))
+
+
+def compute_touchdowns_per_s(contacts: np.ndarray, dt_s: float) -> float:
+    """Touchdowns per foot per second: contact onsets after >= :data:`MIN_SWING_STEPS` steps in the air."""
+    c = _contacts(contacts)
+    if dt_s <= 0:
+        raise LwbcError(f"dt_s must be positive, got {dt_s}")
+    count = 0
+    for foot in c.T:
+        air = 0
+        for touching in foot:
+            count += int(touching and air >= MIN_SWING_STEPS)
+            air = 0 if touching else air + 1
+    return count / (c.shape[1] * len(c) * dt_s)
+
+
+def compute_contact_agreement(contacts: np.ndarray, ref_contacts: np.ndarray) -> float:
+    """Share of frames whose left and right contact states both match the reference's."""
+    c, r = _contacts(contacts), _contacts(ref_contacts)
+    if c.shape != r.shape:
+        raise LwbcError(f"contact agreement: {c.shape} robot flags but {r.shape} reference flags")
+    return float(np.mean(np.all(c == r, axis=1)))
 
 
 __all__ = [
-    "STABILITY_STEPS", "QUALITY_KEYPOINT_WEIGHT", "compute_motion_quality", "compute_keypoint_error_mm",
-    "compute_root_relative_keypoint_error_mm", "compute_joint_error_rad", "compute_velocity_error",
-    "compute_acceleration_error", "compute_jerk", "compute_foot_sliding", "compute_success",
-    "compute_stability",
+    "STABILITY_STEPS", "QUALITY_KEYPOINT_WEIGHT", "PAPER_KEYPOINT_SIGMA_SQ", "PAPER_JOINT_SIGMA_SQ",
+    "FALL_HEIGHT_M", "MAX_TILT_DEG", "MAX_KEYPOINT_ERROR_M", "MAX_YAW_ERROR_DEG", "FAILURE_REASONS",
+    "REASON_SIM_FAILURE", "REASON_FALL", "REASON_LOST_TRACKING", "REASON_HEADING_LOST", "HAND_KEYPOINTS",
+    "FOOT_KEYPOINTS", "CONTACT_FORCE_N", "LOADED_FOOT_FORCE_N", "REF_CONTACT_HEIGHT_M", "REF_CONTACT_SPEED_M_PER_S",
+    "MIN_SWING_STEPS", "yaw_rad", "wrap_angle_rad", "yaw_error_deg", "is_fallen", "mean_keypoint_distance_m",
+    "judge_step", "first_failure", "compute_success", "compute_stability", "compute_motion_quality",
+    "compute_keypoint_error_mm", "compute_root_relative_keypoint_error_mm", "compute_local_keypoint_error_mm",
+    "compute_root_position_error_m", "compute_root_yaw_error_deg", "compute_root_velocity_error",
+    "compute_joint_error_rad", "compute_velocity_error", "compute_acceleration_error", "compute_jerk",
+    "compute_foot_sliding", "compute_robot_contacts", "compute_reference_contacts", "compute_single_support_share",
+    "compute_touchdowns_per_s", "compute_contact_agreement",
 ]

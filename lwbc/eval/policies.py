@@ -10,8 +10,11 @@ step. The adapters hide how each kind is driven:
   keeps the 10 Hz history itself) and the embedding of their command, encoded once per batch
   with the text encoder the checkpoint names;
 - ``.onnx`` exports behave exactly like their checkpoints;
-- ``test:reference`` (PD targets = the reference joint angles, a perfect-knowledge baseline) and
-  ``test:home`` (hold the home pose) need no checkpoint, for smoke runs and tests.
+- test controllers need no checkpoint and are the metrics' own regression tests:
+  ``test:reference`` (PD targets = the reference joint angles, a perfect-knowledge baseline),
+  ``test:stand`` (PD targets held at the home pose whatever happens; ``test:home`` is the same
+  controller under its older name) and ``test:kinematic`` (no dynamics: the simulator state is
+  set to the reference's every control step, so every tracking error is the measurement's own).
 
 Loading checks the checkpoint's observation/action contract against this lwbc's, so a policy
 trained for other layouts fails with one message instead of silently producing nonsense.
@@ -32,7 +35,7 @@ if TYPE_CHECKING:
     from lwbc.text.encoders import TextEncoder
     from lwbc.train.task import TrackingTask
 
-TEST_POLICIES: tuple[str, ...] = ("test:reference", "test:home")
+TEST_POLICIES: tuple[str, ...] = ("test:reference", "test:stand", "test:kinematic", "test:home")
 
 
 class EvalPolicy:
@@ -63,6 +66,9 @@ class EvalPolicy:
         """The latent code (N, L) behind the last targets, for policies that have one (CVAE); else None."""
         return None
 
+    def after_step(self, task: TrackingTask) -> None:
+        """Called after every control step, before anything is measured (only kinematic playback acts)."""
+
 
 class ReferencePolicy(EvalPolicy):
     """PD targets = the reference joint angles of the next step (the teacher's zero action)."""
@@ -75,11 +81,41 @@ class ReferencePolicy(EvalPolicy):
 
 
 class HomePolicy(EvalPolicy):
-    """Hold the home pose whatever happens (a policy that ignores every input)."""
+    """``test:stand``: hold the home pose whatever happens (a policy that ignores every input)."""
 
     def targets(self, task: TrackingTask) -> np.ndarray:
         """The home joint angles for every world."""
         return np.tile(task.home, (task.num_envs, 1))
+
+
+def reference_state(task: TrackingTask) -> tuple[np.ndarray, np.ndarray]:
+    """(N, nq) / (N, nv) simulator state of every world's reference at the task's current time."""
+    from lwbc.sim.observations import quat_to_rotmat
+
+    f = task.ref.frame(task.clip, task.time_s)
+    qpos = np.concatenate([f.root_pos_w + task.ref_offset_w, f.root_quat_w, f.joint_pos], axis=1)
+    ang_b = np.einsum("nji,nj->ni", quat_to_rotmat(f.root_quat_w), f.root_ang_vel_w)  # free joint: body frame
+    return qpos, np.concatenate([f.root_lin_vel_w, ang_b, f.joint_vel], axis=1)
+
+
+class KinematicPolicy(ReferencePolicy):
+    """``test:kinematic``: the state is set to the reference every control step (no dynamics).
+
+    The targets are the reference angles (so the step in between is harmless); after the step the
+    simulator is put at the reference of the new instant with :meth:`BatchedSim.teleport`, which
+    recomputes the sensors there. Drivers that do not call :meth:`after_step` still get the state
+    set to the reference at the start of every step, from :meth:`targets`.
+    """
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """Set the state to the reference of the current instant, then return the next reference angles."""
+        self.after_step(task)
+        return super().targets(task)
+
+    def after_step(self, task: TrackingTask) -> None:
+        """Put every world at its reference state of the task's current time."""
+        qpos, qvel = reference_state(task)
+        task.sim.teleport(np.arange(task.num_envs), qpos, qvel)
 
 
 class TeacherEval(EvalPolicy):
@@ -164,7 +200,8 @@ def load_eval_policy(spec: str) -> EvalPolicy:
     from lwbc.policies.checkpoint import KINDS, load_policy, read_checkpoint, resolve_checkpoint
 
     if spec.startswith("test:"):
-        classes = {"test:reference": ReferencePolicy, "test:home": HomePolicy}
+        classes = {"test:reference": ReferencePolicy, "test:stand": HomePolicy, "test:home": HomePolicy,
+                   "test:kinematic": KinematicPolicy}
         if spec not in classes:
             raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))
         return classes[spec](spec, spec, None)
@@ -186,5 +223,6 @@ def load_eval_policy(spec: str) -> EvalPolicy:
     return StudentEval(load_policy(path, encoder=encoder), encoder, name, str(path), sha)
 
 
-__all__ = ["TEST_POLICIES", "EvalPolicy", "ReferencePolicy", "HomePolicy", "TeacherEval", "StudentEval",
+__all__ = ["TEST_POLICIES", "EvalPolicy", "ReferencePolicy", "HomePolicy", "KinematicPolicy", "reference_state",
+           "TeacherEval", "StudentEval",
            "check_contract", "load_eval_policy"]

@@ -6,11 +6,15 @@ whose simulator seed is ``base_seed + batch index``: the batches are fixed by th
 so the same suite with the same seeds gives identical metrics, and a resumed run reruns a
 partly finished batch exactly. Every world starts at its clip's first frame (reference-state
 initialisation at t = 0) and is never reset automatically: an episode ends at its planned
-length or at the task's first termination (fall, tilt, lost tracking, simulator failure).
-Finished worlds keep stepping with the batch but are no longer recorded.
+length or at its first breach of the success rule (:mod:`lwbc.eval.metrics`: fall, lost
+tracking, heading lost, simulator failure), judged here from the simulator state and the
+reference (:class:`~lwbc.eval.episode.EpisodeBuffer`). The training task's own terminations are
+switched off (:func:`make_eval_task_cfg`) and never read, so a change of training terminations
+cannot change what evaluation calls a success. Finished worlds keep stepping with the batch but
+are no longer recorded.
 
-Root-relative keypoint errors use the pelvis of the keypoint sensors' instant (one physics step
-before the returned state, ``BatchedSim.sensor_base_pos_w``), so root and keypoints are one pose.
+The push schedule runs from the batch's start (:class:`~lwbc.sim.randomization.PushScheduler`);
+every episode records how many pushes it received (metric ``push_count``).
 
 With ``[recording] mcap = true`` every episode is also written to
 ``<out>/mcap/<policy>/<clip>_seed<k>.mcap`` (:class:`~lwbc.eval.mcap_log.RolloutWriter`; a
@@ -20,8 +24,8 @@ episodes, the reference keypoints of that instant. A file is closed with its met
 episode ends, and every open file is closed (still a valid MCAP file) when the run stops early.
 
 After the episodes, :func:`run_suite` runs the suite's paper-experiment tables
-(:mod:`lwbc.eval.experiments`); their rows share ``metrics.csv`` (``experiment`` column), and the
-episodes above are the ``tracking`` experiment.
+(:mod:`lwbc.eval.experiments`); their rows share ``metrics.csv`` (``experiment`` column,
+:mod:`lwbc.eval.results`), and the episodes above are the ``tracking`` experiment.
 """
 
 from __future__ import annotations
@@ -30,9 +34,9 @@ import hashlib
 import math
 import re
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -40,21 +44,21 @@ import pandas as pd
 
 from lwbc.errors import LwbcError
 from lwbc.eval import metrics as M
-from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.drive import ExplicitResetTask
+from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy
-from lwbc.eval.rollout import is_fallen
+from lwbc.eval.results import CSV_COLUMNS, LEGACY_CSV_COLUMNS, episode_rows, read_done, read_metrics_csv
 from lwbc.eval.suite import SuiteCfg
 from lwbc.robot.g1 import make_g1_cfg
 from lwbc.sim.randomization import TERMS, RandomizationCfg, make_randomization_cfg
 from lwbc.train.task import TaskCfg, TrackingTask
 
-CSV_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficulty", "seed", "command",
-                                "steps", "terminated", "metric", "value", "experiment", "category")
-"""``experiment``: ``tracking`` for the [episodes] rows, else the experiment table's name
-(:mod:`lwbc.eval.experiments`); ``category``: the experiment's grouping ('' when none)."""
-LEGACY_CSV_COLUMNS: tuple[str, ...] = CSV_COLUMNS[:11]
-"""Columns of files written before the experiments existed (read as ``tracking``, '')."""
+_TRAINING_TERMINATIONS_OFF: dict[str, float] = {
+    "fall_height_m": -math.inf, "max_tilt_gravity_z": math.inf, "max_keypoint_err_m": math.inf,
+    "max_keypoint_height_err_m": math.inf,
+}
+"""Training-task thresholds that can never trigger (set where the task config has the field)."""
 
 
 @dataclass(frozen=True)
@@ -132,24 +136,16 @@ def batches(episodes: list[Episode], max_worlds: int) -> list[list[Episode]]:
     return [episodes[i:i + max_worlds] for i in range(0, len(episodes), max_worlds)]
 
 
-def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], terminated: bool, steps: int,
-                    dt_s: float) -> dict[str, float]:
-    """The suite's metrics of one recorded episode (arrays with a leading time axis)."""
-    kp, kp_ref = rec["kp"], rec["kp_ref"]
-    funcs: dict[str, Callable[[], float]] = {
-        "success": lambda: M.compute_success(terminated),
-        "stability": lambda: M.compute_stability(terminated, steps),
-        "motion_quality": lambda: M.compute_motion_quality(kp, kp_ref, rec["q"], rec["q_ref"]),
-        "keypoint_error_mm": lambda: M.compute_keypoint_error_mm(kp, kp_ref),
-        "root_keypoint_error_mm": lambda: M.compute_root_relative_keypoint_error_mm(kp, kp_ref, rec["root"],
-                                                                                   rec["root_ref"]),
-        "joint_error_rad": lambda: M.compute_joint_error_rad(rec["q"], rec["q_ref"]),
-        "velocity_error_m_per_s": lambda: M.compute_velocity_error(kp, kp_ref, dt_s),
-        "acceleration_error_m_per_s2": lambda: M.compute_acceleration_error(kp, kp_ref, dt_s),
-        "jerk_m_per_s3": lambda: M.compute_jerk(kp, dt_s),
-        "foot_sliding_m_per_s": lambda: M.compute_foot_sliding(rec["foot_vel"], rec["foot_force"]),
-    }
-    return {name: funcs[name]() for name in names}
+def make_eval_task_cfg(num_envs: int, seed: int, threads: int, randomization: RandomizationCfg) -> TaskCfg:
+    """The tracking task of an evaluation batch: no curriculum, no time limit, no training terminations.
+
+    Evaluation applies its own success rule; the task's termination thresholds are set where
+    nothing can reach them, and its ``terminated`` flags are never read either.
+    """
+    names = {f.name for f in fields(TaskCfg)}
+    off = {k: v for k, v in _TRAINING_TERMINATIONS_OFF.items() if k in names}
+    return TaskCfg(num_envs=num_envs, seed=seed, threads=threads, randomization=randomization,
+                   episode_length_s=1e9, curriculum=False, **off)  # type: ignore[arg-type]
 
 
 def file_stem(text: str) -> str:
@@ -199,7 +195,7 @@ class EpisodeRecorder:
     def log(self, step: int, active: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
             latent: np.ndarray | None, reference_keypoints_pos_w: np.ndarray, sim_failed: np.ndarray) -> None:
         """Record control step ``step`` of the active worlds: the state before it and what was applied."""
-        fallen = is_fallen(qpos[:, :3], qpos[:, 3:7])
+        fallen = M.is_fallen(qpos[:, :3], qpos[:, 3:7])
         for w in np.flatnonzero(active):
             writer = self.writers[w]
             if writer is not None:
@@ -225,10 +221,11 @@ class EpisodeRecorder:
 
 
 def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Episode], seed: int,
-              threads: int = 0, mcap_dir: Path | None = None) -> Iterator[tuple[Episode, int, bool, dict[str, float]]]:
-    """Run one batch; yield ``(episode, steps, terminated, metrics)`` as each episode ends.
+              threads: int = 0, mcap_dir: Path | None = None) -> Iterator[tuple[Episode, int, Failure, dict[str, float]]]:
+    """Run one batch; yield ``(episode, steps, failure, metrics)`` as each episode ends.
 
-    With ``mcap_dir`` every episode is also recorded there (see the module docstring).
+    ``failure`` is a :class:`~lwbc.eval.episode.Failure`, falsy when the episode succeeded. With
+    ``mcap_dir`` every episode is also recorded there (see the module docstring).
     """
     n = len(batch)
     reference_free = suite.episodes.source == "commands"
@@ -238,11 +235,7 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
     if policy.needs_text and any(not e.command for e in batch):
         missing = next(e.clip for e in batch if not e.command)
         raise LwbcError(f"clip {missing!r} has no caption, so the student {policy.source} has no command for it")
-    cfg = TaskCfg(num_envs=n, seed=seed, threads=threads, randomization=make_suite_randomization(suite),
-                  episode_length_s=1e9, curriculum=False,
-                  max_keypoint_err_m=math.inf if reference_free else TaskCfg.max_keypoint_err_m,
-                  max_keypoint_height_err_m=math.inf if reference_free else TaskCfg.max_keypoint_height_err_m)
-    task = ExplicitResetTask(cfg, clips)
+    task = ExplicitResetTask(make_eval_task_cfg(n, seed, threads, make_suite_randomization(suite)), clips)
     recorder: EpisodeRecorder | None = None
     try:
         task.reset(np.arange(n), clip=np.array([e.clip_index for e in batch]), time_s=np.zeros(n))
@@ -251,39 +244,34 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
             recorder = EpisodeRecorder(mcap_dir, suite, policy, batch, seed, task)
         planned = np.array([e.steps for e in batch])
         horizon = int(planned.max())
-        k, f = task.sim.keypoint_pos_w.shape[1], task.sim.foot_contact_force.shape[1]
-        rec = {"kp": np.zeros((n, horizon, k, 3)), "kp_ref": np.zeros((n, horizon, k, 3)),
-               "q": np.zeros((n, horizon, task.num_actions)), "q_ref": np.zeros((n, horizon, task.num_actions)),
-               "root": np.zeros((n, horizon, 3)), "root_ref": np.zeros((n, horizon, 3)),
-               "foot_vel": np.zeros((n, horizon, f, 3)), "foot_force": np.zeros((n, horizon, f))}
+        sim = task.sim
+        buffer = EpisodeBuffer(n, horizon, sim.keypoint_pos_w.shape[1], task.num_actions,
+                               sim.foot_contact_force.shape[1], with_reference=not reference_free)
+        pushes_at_start = sim.push_count.copy()
         active = np.ones(n, dtype=bool)
         steps = np.zeros(n, dtype=np.int64)
         for t in range(horizon):
-            sim = task.sim
+            failures = sim.failures.copy()
             if recorder is not None:
-                qpos, qvel, failures = sim.qpos.copy(), sim.qvel.copy(), sim.failures.copy()
+                qpos, qvel = sim.qpos.copy(), sim.qvel.copy()
                 ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
-            result = task.step_targets(policy.targets(task))
+            task.step_targets(policy.targets(task))  # the task's own `terminated` is deliberately not read
+            policy.after_step(task)
+            sim_failed = sim.failures != failures
             if recorder is not None:
-                recorder.log(t, active, qpos, qvel, sim.last_targets, policy.latent(), ref_kp_w,
-                             sim.failures != failures)
-            ref = task.ref.frame(task.clip, task.time_s)
-            offset = task.ref_offset_w
-            for key, value in (("kp", sim.keypoint_pos_w), ("kp_ref", ref.keypoint_pos_w + offset[:, None, :]),
-                               ("q", sim.joint_pos), ("q_ref", ref.joint_pos), ("root", sim.sensor_base_pos_w),
-                               ("root_ref", ref.root_pos_w + offset), ("foot_vel", sim.foot_lin_vel_w),
-                               ("foot_force", sim.foot_contact_force)):
-                rec[key][:, t] = value
+                recorder.log(t, active, qpos, qvel, sim.last_targets, policy.latent(), ref_kp_w, sim_failed)
+            reasons = buffer.record(t, task, sim_failed)
             steps[active] += 1
-            ended = active & (result.terminated | (steps >= planned))
+            ended = active & ((reasons != "") | (steps >= planned))
             for w in np.flatnonzero(ended):
                 s = int(steps[w])
-                one = {key: value[w, :s] for key, value in rec.items()}
-                term = bool(result.terminated[w])
-                values = episode_metrics(suite.metrics.names, one, term, s, task.dt_s)
+                failure = Failure(str(reasons[w]), s * task.dt_s) if reasons[w] else Failure()
+                values = episode_metrics(suite.metrics.names, buffer.episode(w, s), bool(failure), s, task.dt_s,
+                                         int(sim.push_count[w] - pushes_at_start[w]))
                 if recorder is not None:
-                    recorder.finish(w, {"steps": s, "terminated": term, "metrics": values})
-                yield batch[w], s, term, values
+                    recorder.finish(w, {"steps": s, "terminated": bool(failure), "failure_reason": failure.reason,
+                                        "metrics": values})
+                yield batch[w], s, failure, values
             active &= ~ended
             if not active.any():
                 break
@@ -291,47 +279,6 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
         if recorder is not None:
             recorder.close()
         task.close()
-
-
-def episode_rows(policy_name: str, episode: Episode, steps: int, terminated: bool,
-                 values: dict[str, float]) -> list[dict[str, object]]:
-    """The ``metrics.csv`` rows of one finished episode (one per metric)."""
-    base = {"policy": policy_name, "episode": episode.episode_id, "item": episode.item, "clip": episode.clip,
-            "difficulty": episode.difficulty, "seed": episode.seed, "command": episode.command,
-            "steps": steps, "terminated": terminated, "experiment": "tracking", "category": ""}
-    return [{**base, "metric": name, "value": float(value)} for name, value in values.items()]
-
-
-def read_metrics_csv(csv_path: Path) -> pd.DataFrame:
-    """A ``metrics.csv`` as written (old files without ``experiment`` / ``category`` get ``tracking`` / '')."""
-    try:
-        rows = pd.read_csv(csv_path, on_bad_lines="skip", keep_default_na=False,
-                           dtype={"command": str, "item": str, "clip": str, "category": str, "experiment": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise LwbcError(f"{csv_path}: cannot read the finished episodes ({err})") from err
-    if list(rows.columns) == list(LEGACY_CSV_COLUMNS):
-        rows["experiment"], rows["category"] = "tracking", ""
-    if list(rows.columns) != list(CSV_COLUMNS):
-        raise LwbcError(f"{csv_path}: not a metrics file of this lwbc (columns {list(rows.columns)})")
-    return rows
-
-
-def _read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
-    """Rows of episodes whose every metric was written (a row cut off by Ctrl-C is dropped).
-
-    Tracking episodes need every suite metric with a number; experiment rows are kept when their
-    value is a number or an explicit ``nan`` (a metric undefined for that episode).
-    """
-    if not csv_path.is_file():
-        return pd.DataFrame(columns=list(CSV_COLUMNS))
-    rows = read_metrics_csv(csv_path)
-    text = rows["value"].astype(str)
-    rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
-    tracking = rows["experiment"] == "tracking"
-    track = rows[tracking & rows["metric"].isin(metric_names) & rows["value"].notna()]
-    complete = track.groupby(["policy", "episode"])["metric"].transform("nunique") == len(metric_names)
-    other = rows[~tracking & (rows["value"].notna() | (text.str.lower() == "nan"))]
-    return pd.concat([track[complete], other]).drop_duplicates(["policy", "episode", "metric"])
 
 
 def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, resume: bool,
@@ -351,7 +298,7 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
 
     csv_path = out_dir / "metrics.csv"
     out_dir.mkdir(parents=True, exist_ok=True)
-    done = _read_done(csv_path, suite.metrics.names) if resume else pd.DataFrame(columns=list(CSV_COLUMNS))
+    done = read_done(csv_path, suite.metrics.names) if resume else pd.DataFrame(columns=list(CSV_COLUMNS))
     done.to_csv(csv_path, index=False, na_rep="nan")  # rewritten whole: drops any row cut off mid-write
     finished = set(zip(done["policy"], done["episode"]))
     dt_s = 1.0 / make_g1_cfg().control_hz
@@ -368,19 +315,19 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
                 mcap_dir = out_dir / "mcap" / file_stem(policy.name) if suite.recording.mcap else None
                 # closing(): a Ctrl-C while a row is written still closes the batch's MCAP files at once
                 with closing(run_batch(suite, clips, policy, batch, seed, threads, mcap_dir)) as ended:
-                    for episode, steps, term, values in ended:
+                    for episode, steps, failure, values in ended:
                         if (policy.name, episode.episode_id) in finished:
                             continue
-                        rows = pd.DataFrame(episode_rows(policy.name, episode, steps, term, values),
+                        rows = pd.DataFrame(episode_rows(policy.name, episode, steps, failure, values),
                                             columns=list(CSV_COLUMNS))
-                        rows.to_csv(csv_path, mode="a", header=False, index=False)
+                        rows.to_csv(csv_path, mode="a", header=False, index=False, na_rep="nan")
                         finished.add((policy.name, episode.episode_id))
                         bar.update(1)
     run_experiments(suite, clips, policies, out_dir, done if resume else done.iloc[0:0], CSV_COLUMNS, threads,
                     command_table)
-    return _read_done(csv_path, suite.metrics.names)
+    return read_done(csv_path, suite.metrics.names)
 
 
-__all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "read_metrics_csv", "Episode",
-           "make_suite_randomization", "plan_episodes", "batches", "episode_metrics",
-           "file_stem", "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "run_suite"]
+__all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "read_metrics_csv", "Episode", "make_eval_task_cfg",
+           "make_suite_randomization", "plan_episodes", "batches", "episode_metrics", "file_stem",
+           "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "run_suite"]

@@ -22,7 +22,7 @@ whether to record MCAP files::
     randomization_scale = 1.0
     pushes = true           # the paper's interval pushes
     push_scale = 1.0        # factor on the push velocity range
-    push_interval_s = [10.0, 15.0]
+    push_interval_s = [1.0, 2.0]  # drawn after each push; the schedule runs on through resets
 
     [metrics]
     names = ["success", "motion_quality"]
@@ -62,11 +62,16 @@ SUITE_FORMAT_VERSION = 1
 SHIPPED_SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
 
 REFERENCE_METRICS: tuple[str, ...] = (
-    "motion_quality", "keypoint_error_mm", "root_keypoint_error_mm", "joint_error_rad",
-    "velocity_error_m_per_s", "acceleration_error_m_per_s2",
+    "motion_quality", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
+    "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m", "root_pos_error_max_m",
+    "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "joint_error_rad",
+    "velocity_error_m_per_s", "acceleration_error_m_per_s2", "ref_single_support_share", "ref_touchdowns_per_s",
+    "contact_agreement",
 )
 """Metrics that compare against a reference motion (clip episodes only)."""
-METRIC_NAMES: tuple[str, ...] = ("success", "stability", *REFERENCE_METRICS, "jerk_m_per_s3", "foot_sliding_m_per_s")
+METRIC_NAMES: tuple[str, ...] = ("success", "stability", *REFERENCE_METRICS, "jerk_m_per_s3", "foot_sliding_m_per_s",
+                                 "single_support_share", "touchdowns_per_s", "push_count")
+"""Every metric a suite may name (:func:`lwbc.eval.episode.episode_metrics` computes each)."""
 SOURCES: tuple[str, ...] = ("clips", "commands")
 
 
@@ -102,8 +107,9 @@ class PerturbationsCfg:
     pushes: bool = True
     push_scale: float = 1.0
     """Factor on the push velocity range (the paper: [-1, 1] m/s in x and y)."""
-    push_interval_s: tuple[float, float] = (10.0, 15.0)
-    """Time between pushes (the paper: 10-15 s)."""
+    push_interval_s: tuple[float, float] = (1.0, 2.0)
+    """Time between pushes, drawn anew after each (the paper trains with 10-15 s; built-in clips are
+    8 s or shorter, so evaluation pushes every 1-2 s: every episode of 2 s or more is pushed)."""
 
 
 @dataclass(frozen=True)

@@ -91,6 +91,8 @@ class BatchedSim:
         """(N, nu) absolute PD targets commanded in the last step (before calibration offsets)."""
         self.failures = np.zeros(n, dtype=np.int64)
         """(N,) failures per world since construction."""
+        self.push_count = np.zeros(n, dtype=np.int64)
+        """(N,) scheduled pushes per world since construction (resets do not clear it)."""
         self.failures_total = 0
         self._frames: dict[str, np.ndarray] | None = None
         self.reset(np.arange(n))
@@ -139,8 +141,10 @@ class BatchedSim:
         Home resets scale the home joint angles, draw base velocities and lower the pelvis
         until the lowest sole point touches the ground. Given states are kept as they are,
         plus the base and joint velocity draws (the joint scale is defined on the home pose
-        only). Every reset draws a new base torque, restarts the push interval and the clock.
-        ``refresh=False`` skips rebuilding the state arrays (for callers that step right after).
+        only). Every reset draws a new base torque and restarts the clock; the push schedule runs
+        on regardless (:class:`~lwbc.sim.randomization.PushScheduler`: a reset neither delays nor
+        cancels the next push). ``refresh=False`` skips rebuilding the state arrays (for callers
+        that step right after).
         """
         ids = self._world_ids(world_ids)
         k, nu = len(ids), self.num_actions
@@ -166,10 +170,24 @@ class BatchedSim:
         self._write_wrench(ids)
         self.last_targets[ids] = self.home_joint_pos
         self._control[ids, :, :nu] = (self.home_joint_pos + self.params.joint_offset_rad[ids])[:, None, :]
-        self._pushes.reset(ids)
         self._forward(ids, place_on_ground=home)
         if refresh:
             self._refresh()
+
+    def teleport(self, world_ids: object, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Put worlds into exactly the (k, nq) / (k, nv) state given, with no reset draws.
+
+        Unlike :meth:`reset` nothing is randomised and the clock, the pelvis wrench, the PD
+        targets and the push schedule are kept; the sensors are recomputed at the new state (so
+        ``keypoint_pos_w`` is the forward kinematics of ``qpos``). For kinematic playback.
+        """
+        ids = self._world_ids(world_ids)
+        if len(ids) == 0:
+            return
+        self.qpos[ids] = self._rows(qpos, len(ids), self._nq, "qpos")
+        self.qvel[ids] = self._rows(qvel, len(ids), self._nv, "qvel")
+        self._forward(ids, place_on_ground=False)
+        self._refresh()
 
     def _rows(self, value: np.ndarray, k: int, width: int, name: str) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
@@ -247,6 +265,7 @@ class BatchedSim:
             pushed[due] = True
             push_delta[due] = delta
             self.qvel[due, :3] += delta
+            self.push_count[due] += 1
         self._refresh()
         return StepInfo(failed=failed, failures_total=self.failures_total, pushed=pushed,
                         push_delta_vel_w=push_delta)
@@ -339,7 +358,7 @@ class BatchedSim:
         return {"state": self.state, "state_prev": self._state_prev, "sensordata": self.sensordata,
                 "control": self._control, "base_force_w": self.base_force_w, "base_torque_w": self.base_torque_w,
                 "last_targets": self.last_targets, "failures": self.failures,
-                "push_time_left_s": self._pushes.time_left_s}
+                "push_time_left_s": self._pushes.time_left_s, "push_count": self.push_count}
 
     def get_state(self) -> tuple[dict[str, np.ndarray], str]:
         """Everything that evolves while stepping: arrays, plus JSON (RNG states, counters).
@@ -349,7 +368,13 @@ class BatchedSim:
         return pack_snapshot(self._evolving_arrays(), self._rngs, self.failures_total, self.num_envs)
 
     def set_state(self, arrays: dict[str, np.ndarray], meta_json: str) -> None:
-        """Restore what :meth:`get_state` returned, on a simulator built from the same config."""
+        """Restore what :meth:`get_state` returned, on a simulator built from the same config.
+
+        States saved before the push counter existed load with it at zero (their push timer is the
+        same countdown, so the schedule continues where it was).
+        """
+        if "push_count" not in arrays:
+            arrays = {**arrays, "push_count": np.zeros(self.num_envs, dtype=np.int64)}
         self.failures_total = unpack_snapshot(arrays, meta_json, self._evolving_arrays(), self._rngs, self.num_envs)
         self._refresh()
 

@@ -7,7 +7,15 @@ Three kinds of terms:
   joint positions;
 - *reset* (every time a world resets): base linear/angular velocity, joint position scale,
   joint velocity, and a constant base torque held for the episode;
-- *interval*: pushes every 10-15 s that change the base's horizontal velocity.
+- *interval*: pushes that change the base's horizontal velocity by up to +-1 m/s in x and y
+  (the paper's range), each world on its own schedule: after every push the next interval is
+  drawn from ``push_interval_s``. The schedule starts when the simulator is built and runs on
+  through resets (a reset neither delays nor cancels the next push), so it pushes episodes of
+  any length at the rate it says; a schedule restarted at every reset never pushed an episode
+  shorter than its first interval. The default interval is the paper's 10-15 s (training); the
+  evaluation suites push every 1-2 s, because every built-in clip is 8 s or shorter and a push
+  every 10-15 s would reach few of them: with intervals of at most 2 s every episode of 2 s or
+  more is pushed at least once.
 
 Each term is switched on by name in ``RandomizationCfg.terms`` and draws from its own random
 stream, so turning one term off leaves the draws of all others unchanged.
@@ -81,7 +89,7 @@ class RandomizationCfg:
     default_joint_pos_offset_rad: Range = (-0.05, 0.05)
     """Per-world calibration offset added to the applied PD targets (term ``default_joint_pos``)."""
     push_interval_s: Range = (10.0, 15.0)
-    """Time between pushes (term ``push``)."""
+    """Time between pushes, drawn anew after each push (term ``push``; the paper: 10-15 s)."""
     push_vel_m_per_s: Range = (-1.0, 1.0)
     """Base velocity change of a push in world x and y (term ``push``)."""
 
@@ -269,16 +277,21 @@ def sample_reset(cfg: RandomizationCfg, rngs: dict[str, np.random.Generator], k:
 
 
 class PushScheduler:
-    """Per-world countdown to the next push; draws intervals and velocity changes."""
+    """Per-world countdown to the next push; draws intervals and velocity changes.
+
+    The first interval of every world is drawn at construction; episode resets do not touch the
+    countdown (see the module doc), only :meth:`reset` restarts it explicitly.
+    """
 
     def __init__(self, cfg: RandomizationCfg, num_envs: int, rng: np.random.Generator) -> None:
         self.cfg = cfg
         self.rng = rng
         self.enabled = cfg.on("push")
         self.time_left_s = np.full(num_envs, np.inf)
+        self.reset(np.arange(num_envs))
 
     def reset(self, world_ids: np.ndarray) -> None:
-        """Start a fresh interval for the given worlds."""
+        """Start a fresh interval for the given worlds (no-op when pushes are off)."""
         if self.enabled:
             self.time_left_s[world_ids] = _uniform(self.rng, self.cfg.push_interval_s, (len(world_ids),))
 

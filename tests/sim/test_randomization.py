@@ -210,3 +210,52 @@ def test_direct_push_adds_the_velocity_in_the_world_frame(plain: BatchedSim) -> 
     plain.push([2], np.array([[0.7, -0.4, 0.0]]))
     assert np.allclose(plain.base_lin_vel_w[2] - before[2], [0.7, -0.4, 0.0])
     assert np.allclose(plain.base_lin_vel_w[[0, 1, 3]], before[[0, 1, 3]])
+
+
+def test_reset_does_not_restart_the_push_schedule() -> None:
+    """Resetting every world each second (like short episodes) must not postpone pushes forever."""
+    cfg = make_randomization_cfg(push_interval_s=(1.0, 2.0))
+    sim = BatchedSim(make_sim_cfg(3, seed=2, threads=1, randomization=cfg))
+    targets = np.tile(sim.home_joint_pos, (3, 1))
+    before = sim._pushes.time_left_s.copy()
+    sim.reset(np.arange(3))
+    assert np.array_equal(sim._pushes.time_left_s, before)  # the countdown runs through resets
+    last = np.zeros(3)
+    for k in range(1, 301):  # 6 s, a reset every 50 steps
+        info = sim.step(targets)
+        t = k * sim.dt_s
+        assert np.all(t - last[~info.pushed] <= 2.0 + 1e-9)  # never 2 s without a push
+        last[info.pushed] = t
+        if k % 50 == 0:
+            sim.reset(np.arange(3))
+    assert np.all(sim.push_count >= 3)
+    sim.close()
+
+
+def test_push_count_survives_exact_resume_and_old_states_load() -> None:
+    """push_count is part of the saved state; a state saved before it existed loads with it at zero."""
+    cfg = make_sim_cfg(2, seed=3, threads=1, randomization=make_randomization_cfg(push_interval_s=(0.1, 0.2)))
+    with BatchedSim(cfg) as a, BatchedSim(cfg) as b:
+        targets = np.tile(a.home_joint_pos, (2, 1))
+        for _ in range(20):
+            a.step(targets)
+        arrays, meta = a.get_state()
+        assert arrays["push_count"].sum() > 0
+        b.set_state(arrays, meta)
+        assert np.array_equal(a.push_count, b.push_count)
+        old = {k: v for k, v in arrays.items() if k != "push_count"}
+        b.set_state(old, meta)
+        assert np.all(b.push_count == 0)
+        ia, ib = a.step(targets), b.step(targets)
+        assert np.array_equal(a.state, b.state) and np.array_equal(ia.pushed, ib.pushed)
+
+
+def test_teleport_sets_the_state_without_reset_draws() -> None:
+    """teleport() puts exactly the given state (no base-velocity draw) and recomputes the keypoints."""
+    with BatchedSim(make_sim_cfg(2, seed=1, threads=1, randomization=make_randomization_cfg())) as sim:
+        qpos, qvel = sim.qpos.copy(), np.zeros((2, sim.qvel.shape[1]))
+        qpos[:, 0] += 1.5
+        kp_before = sim.keypoint_pos_w.copy()
+        sim.teleport([0, 1], qpos, qvel)
+        assert np.array_equal(sim.qpos, qpos) and np.all(sim.qvel == 0.0)
+        assert np.allclose(sim.keypoint_pos_w[..., 0] - kp_before[..., 0], 1.5, atol=1e-9)

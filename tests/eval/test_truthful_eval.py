@@ -1,0 +1,128 @@
+"""The success rule's own regression tests on the built-in clips, pushes that happen, failure records."""
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lwbc.errors import LwbcError
+from lwbc.eval.policies import KinematicPolicy, HomePolicy, load_eval_policy
+from lwbc.eval.results import CSV_COLUMNS, read_metrics_csv
+from lwbc.eval.runner import make_eval_task_cfg, plan_episodes, run_batch
+from lwbc.eval.suite import load_suite, parse_suite
+from lwbc.sim.randomization import make_randomization_cfg
+
+QUIET = ('format_version = 1\nname = "t"\n[episodes]\nclips = [{clips}]\nseeds = 1\n[perturbations]\n'
+         'randomization = false\npushes = false\n[metrics]\nnames = ["success", "keypoint_error_mm", '
+         '"keypoint_error_max_mm", "root_yaw_error_max_deg", "push_count"]\n')
+TURNING_AND_TRAVELLING = ("turn_left", "turn_right", "turn_around", "walk_forward", "side_step_left")
+
+
+@pytest.fixture(scope="module")
+def builtin_clips() -> list:
+    """The built-in library, retargeted once (cached between runs)."""
+    from lwbc.train.run import resolve_motions
+
+    return resolve_motions("builtin")[0]
+
+
+def _run(policy: str, clips: list, names: tuple[str, ...] | None = None) -> dict:
+    listed = ", ".join(f'"{n}"' for n in names) if names else ""
+    suite = parse_suite(QUIET.format(clips=listed))
+    return {e.clip: (steps, failure, m)
+            for e, steps, failure, m in run_batch(suite, clips, load_eval_policy(policy),
+                                                  plan_episodes(suite, clips, 0.02), seed=0)}
+
+
+def test_standing_still_fails_every_turn_and_walk(builtin_clips) -> None:
+    """A robot holding its home pose must not pass a turn, a walk or a side step (the old rule passed them)."""
+    ended = _run("test:stand", builtin_clips, TURNING_AND_TRAVELLING)
+    for clip in TURNING_AND_TRAVELLING:
+        steps, failure, m = ended[clip]
+        assert m["success"] == 0.0 and failure.reason in ("heading lost", "lost tracking"), (clip, failure)
+        assert failure.time_s == pytest.approx(steps * 0.02)
+    assert ended["turn_left"][1].reason == "heading lost"
+    assert ended["walk_forward"][1].reason == "lost tracking"
+
+
+def test_standing_still_passes_standing(builtin_clips) -> None:
+    """The same controller on stand_still breaches nothing: the rule is not failing everything."""
+    steps, failure, m = _run("test:stand", builtin_clips, ("stand_still",))["stand_still"]
+    assert not failure and m["success"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def kinematic_tracking(builtin_clips) -> dict:
+    """test:kinematic through the shipped tracking suite (randomisation and pushes on, one seed)."""
+    suite = load_suite("tracking")
+    suite = replace(suite, episodes=replace(suite.episodes, seeds=1))
+    episodes = plan_episodes(suite, builtin_clips, 0.02)
+    assert min(e.steps for e in episodes) * 0.02 >= 2.0  # every built-in clip lasts at least 2 s
+    return {e.clip: (steps, failure, m) for e, steps, failure, m in
+            run_batch(suite, builtin_clips, load_eval_policy("test:kinematic"), episodes, seed=0)}
+
+
+def test_kinematic_playback_succeeds_on_every_clip_within_5_mm(builtin_clips, kinematic_tracking) -> None:
+    """State set to the reference every step: every built-in clip succeeds with keypoint error < 5 mm."""
+    assert set(kinematic_tracking) == {c.name for c in builtin_clips}
+    for clip, (steps, failure, m) in kinematic_tracking.items():
+        assert not failure and m["success"] == 1.0, (clip, failure)
+        assert m["keypoint_error_max_mm"] < 5.0 and m["root_yaw_error_max_deg"] < 0.1, clip
+
+
+def test_tracking_suite_pushes_every_episode_of_two_seconds(kinematic_tracking) -> None:
+    """Under the shipped tracking suite every episode (all >= 2 s) receives at least one push."""
+    for clip, (steps, _, m) in kinematic_tracking.items():
+        assert steps * 0.02 >= 2.0 and m["push_count"] >= 1, clip
+        assert m["push_count"] <= steps * 0.02 / 1.0 + 1  # at most one per second (interval 1-2 s)
+
+
+def test_test_policy_names() -> None:
+    """test:home is test:stand under its older name; an unknown test policy lists the valid ones."""
+    assert isinstance(load_eval_policy("test:home"), HomePolicy)
+    assert isinstance(load_eval_policy("test:stand"), HomePolicy)
+    assert isinstance(load_eval_policy("test:kinematic"), KinematicPolicy)
+    with pytest.raises(LwbcError, match="test:stand.*test:kinematic"):
+        load_eval_policy("test:sit")
+
+
+def test_training_terminations_never_end_an_evaluation_episode(eval_clips, monkeypatch) -> None:
+    """Even a task that flags every step as terminated cannot shorten an episode: eval applies its own rule."""
+    from lwbc.train.task import TrackingTask
+
+    original = TrackingTask.step_targets
+
+    def always_terminated(self, targets):  # type: ignore[no-untyped-def]
+        result = original(self, targets)
+        result.terminated[:] = True
+        return result
+
+    monkeypatch.setattr(TrackingTask, "step_targets", always_terminated)
+    suite = parse_suite(QUIET.format(clips=""))
+    episodes = plan_episodes(suite, eval_clips, 0.02)
+    for e, steps, failure, m in run_batch(suite, eval_clips, load_eval_policy("test:reference"), episodes, 0):
+        assert steps == e.steps and not failure and m["success"] == 1.0
+    cfg = make_eval_task_cfg(2, 0, 1, make_randomization_cfg(enabled=False))
+    assert cfg.max_keypoint_err_m == np.inf and not cfg.curriculum
+
+
+def test_failures_are_written_and_old_files_still_load(tmp_path, builtin_clips, capsys) -> None:
+    """metrics.csv records reason and time per failed episode; files without those columns still read."""
+    from lwbc.eval.runner import run_suite
+
+    suite = parse_suite(QUIET.format(clips='"turn_left", "stand_still"'))
+    rows = run_suite(suite, builtin_clips, [load_eval_policy("test:stand")], tmp_path, resume=False)
+    assert list(rows.columns) == list(CSV_COLUMNS)
+    ends = rows.drop_duplicates("episode").set_index("clip")
+    assert ends.loc["turn_left", "failure_reason"] == "heading lost" and ends.loc["turn_left", "terminated"]
+    assert ends.loc["turn_left", "failure_time_s"] == pytest.approx(ends.loc["turn_left", "steps"] * 0.02)
+    assert ends.loc["stand_still", "failure_reason"] == "" and np.isnan(ends.loc["stand_still", "failure_time_s"])
+    written = pd.read_csv(tmp_path / "metrics.csv", keep_default_na=False)
+    for keep in (11, 13):
+        old = written[list(CSV_COLUMNS[:11]) + (list(CSV_COLUMNS[13:]) if keep == 13 else [])]
+        path = tmp_path / f"old{keep}.csv"
+        old.to_csv(path, index=False)
+        back = read_metrics_csv(path).drop_duplicates("episode").set_index("clip")
+        assert back.loc["turn_left", "failure_reason"] == "unknown"
+        assert back.loc["stand_still", "failure_reason"] == ""
