@@ -125,9 +125,11 @@ class StudentTrainCfg:
 
 def make_student_train_cfg(arch: str = "cvae", preset: str = "compact", num_envs: int = 64, seed: int = 0,
                            randomize: bool = True, action_scale_rad: float = 0.25,
-                           **overrides: Any) -> StudentTrainCfg:
-    """DAgger configuration; ``action_scale_rad`` must be the teacher's residual scale."""
-    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize, action_scale_rad=action_scale_rad)
+                           teacher_task: dict[str, Any] | None = None, **overrides: Any) -> StudentTrainCfg:
+    """DAgger configuration; ``action_scale_rad`` must be the teacher's residual scale, and
+    ``teacher_task`` the task settings its contract fixes (``task_overrides_for_contract``)."""
+    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize, action_scale_rad=action_scale_rad,
+                         **(teacher_task or {}))
     return StudentTrainCfg(task=task, arch=arch, preset=preset, **overrides)
 
 
@@ -138,8 +140,11 @@ def cfg_to_json(cfg: StudentTrainCfg) -> dict[str, Any]:
     return json.loads(json.dumps(d, default=list))
 
 
-def load_teacher(path: str | os.PathLike[str], action_scale_rad: float) -> tuple[torch.nn.Module, dict[str, Any]]:
-    """The teacher actor of a ``teacher`` checkpoint, checked to be a reference residual at ``action_scale_rad``."""
+def load_teacher(path: str | os.PathLike[str], action_scale_rad: float,
+                 task: TaskCfg | None = None) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The teacher actor of a ``teacher`` checkpoint, checked to be a reference residual at
+    ``action_scale_rad`` (or, when ``task`` gives per-joint scales, at those) whose robot and
+    observation settings are the ``task``'s."""
     meta, state = read_checkpoint(path)
     if meta["kind"] != "teacher":
         raise LwbcError(f"{meta['source']}: is a {meta['kind']} checkpoint; --teacher needs a teacher "
@@ -149,10 +154,20 @@ def load_teacher(path: str | os.PathLike[str], action_scale_rad: float) -> tuple
         raise LwbcError(f"{meta['source']}: the teacher does not record a reference-residual action "
                         f"parameterisation (train_config['action_parameterisation'] = {param!r}); export "
                         "it with `lwbc train teacher`")
-    scale = float(meta["contract"]["action_scale"][0])
-    if abs(scale - action_scale_rad) > 1e-12:
-        raise LwbcError(f"{meta['source']}: the teacher's action scale is {scale} rad, the task uses "
-                        f"{action_scale_rad} rad")
+    scales = [float(x) for x in meta["contract"]["action_scale"]]
+    wanted = list(task.action_scale_per_joint) if task is not None and task.action_scale_per_joint else \
+        [action_scale_rad] * len(scales)
+    if max(abs(a - b) for a, b in zip(scales, wanted)) > 1e-9:
+        raise LwbcError(f"{meta['source']}: the teacher's action scale is {scales[0]} rad (first joint), the task "
+                        f"uses {wanted[0]} rad")
+    if task is not None:
+        from lwbc.policies.checkpoint import contract_of
+        from lwbc.train.task import task_overrides_for_contract
+
+        for key, value in task_overrides_for_contract(contract_of(meta)).items():
+            if key != "action_scale_per_joint" and getattr(task, key) != value:  # scales: checked above
+                raise LwbcError(f"{meta['source']}: the teacher needs the task's {key} = {value!r}, "
+                                f"this run has {getattr(task, key)!r}")
     return build_module(meta, state), meta
 
 
@@ -178,11 +193,11 @@ class StudentTrainer:
         torch.manual_seed(cfg.task.seed)
         torch.set_num_threads(cfg.torch_threads or available_cores())
         self.teacher_path = str(teacher_path)
-        self.teacher, self.teacher_meta = load_teacher(teacher_path, cfg.task.action_scale_rad)
+        self.teacher, self.teacher_meta = load_teacher(teacher_path, cfg.task.action_scale_rad, cfg.task)
         self.teacher_digest = file_digest(self.teacher_meta["source"])
         self.student_cfg = make_student_cfg(cfg.arch, cfg.preset, text_dim=encoder.dim)
         self.student = make_student(self.student_cfg).train()
-        self.contract = make_contract()
+        self.contract = make_contract(leg_natural_freq_hz=cfg.task.leg_natural_freq_hz)
         self._offset = np.asarray(self.contract.action_offset_rad, np.float64)
         self._scale = np.asarray(self.contract.action_scale, np.float64)
         self.optimizer = torch.optim.Adam(self.student.parameters(), lr=cfg.learning_rate)
@@ -392,7 +407,10 @@ class StudentTrainer:
         if state["teacher_digest"] != self.teacher_digest:
             raise LwbcError(f"{path}: the run distils another teacher checkpoint than {self.teacher_path}; "
                             "resume with the same --teacher file")
-        if json.loads(state["config_json"]) != cfg_to_json(self.cfg):
+        from lwbc.train.teacher import upgrade_config
+
+        saved = upgrade_config(json.loads(state["config_json"]), cfg_to_json(StudentTrainCfg()))
+        if saved != cfg_to_json(self.cfg):
             raise LwbcError(f"{path}: was written with a different configuration; resume with the same options")
         self.student.load_state_dict(state["student"], strict=True)
         self.optimizer.load_state_dict(state["optimizer"])

@@ -10,15 +10,22 @@ from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS
 from lwbc.text.encoders import TEXT_ENCODER_NAMES
 
 
-def teacher_action_scale(teacher: str) -> float:
-    """The residual scale (rad) the teacher checkpoint was trained with."""
-    from lwbc.policies.checkpoint import read_checkpoint
+def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
+    """The residual scale (rad, first joint) the teacher checkpoint was trained with, and the task
+    settings its contract fixes (robot gains, observation set, per-joint scales)."""
+    from lwbc.policies.checkpoint import contract_of, read_checkpoint
+    from lwbc.train.task import task_overrides_for_contract
 
     meta, _ = read_checkpoint(teacher)
     if meta["kind"] != "teacher":
         raise LwbcError(f"{meta['source']}: is a {meta['kind']} checkpoint; --teacher needs a teacher "
                         "checkpoint (the teacher.pt written by `lwbc train teacher`)")
-    return float(meta["contract"]["action_scale"][0])
+    overrides = task_overrides_for_contract(contract_of(meta))
+    if len(set(overrides.get("action_scale_per_joint", ()))) <= 1:
+        overrides.pop("action_scale_per_joint", None)  # uniform: the paper-era checkpoints and configs
+    if overrides.get("observation") == "paper":
+        overrides.pop("observation")
+    return float(meta["contract"]["action_scale"][0]), overrides
 
 
 def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motions: str, out: str,
@@ -42,11 +49,11 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
         raise LwbcError(choices_message("text encoder", encoder, TEXT_ENCODER_NAMES))
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
-    scale = teacher_action_scale(teacher)
+    scale, teacher_task = teacher_task_settings(teacher)
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)
     cfg = make_student_train_cfg(arch=arch, preset=preset, num_envs=num_envs, seed=seed,
-                                 randomize=not no_randomization, action_scale_rad=scale,
+                                 randomize=not no_randomization, action_scale_rad=scale, teacher_task=teacher_task,
                                  relative_tracking=relative_tracking, save_interval=save_interval, **overrides)
     out_dir = Path(out)
     trainer = StudentTrainer(cfg, clips, teacher, text_encoder, out_dir, motions_id)

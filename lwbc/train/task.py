@@ -105,6 +105,9 @@ class TaskCfg:
     max_heading_err_rad: float = 0.8
     max_anchor_drift_m: float = 0.5
     """Horizontal distance of the pelvis from the reference pelvis (tracker preset)."""
+    action_scale_per_joint: tuple[float, ...] = ()
+    """When given (27 values), the residual scale of each joint; overrides the two fields above
+    (evaluation and distillation take it from the teacher checkpoint's contract)."""
 
     def __post_init__(self) -> None:
         if self.preset not in TM.PRESETS:
@@ -126,6 +129,22 @@ class TaskCfg:
 TRACKER_JOINT_OFFSET_RAD = (-0.01, 0.01)
 """Calibration-offset randomisation of the tracker preset: at ±0.05 rad and leg gains of 30 Hz
 the offset was an unobserved bias of up to ±45 N m; ±0.01 rad at 10 Hz is about ±1 N m."""
+
+
+def task_overrides_for_contract(contract: object) -> dict[str, object]:
+    """The task settings a policy's contract fixes: the robot's leg PD frequency, and for a
+    teacher its observation set (from the reference layout) and per-joint residual scale.
+    Build the task that evaluates or distils the policy with these."""
+    out: dict[str, object] = {"leg_natural_freq_hz": float(getattr(contract, "leg_natural_freq_hz", 30.0))}
+    if getattr(contract, "action_offset", "home") == "reference_joint_pos":
+        reference = tuple(tuple(b) for b in contract.layouts.get("reference", ()))  # type: ignore[attr-defined]
+        matches = [name for name, layout in TEACHER_REFERENCE_LAYOUTS.items() if tuple(layout) == reference]
+        if not matches:
+            raise LwbcError(f"the policy's reference layout {list(reference)} is none of this lwbc's "
+                            f"({', '.join(TEACHER_REFERENCE_LAYOUTS)})")
+        out["observation"] = matches[0]
+        out["action_scale_per_joint"] = tuple(float(x) for x in contract.action_scale)  # type: ignore[attr-defined]
+    return out
 
 
 def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, preset: str = "paper",
@@ -209,6 +228,11 @@ class TrackingTask:
         self.reset(np.arange(n))
 
     def _action_scale(self, cfg: TaskCfg) -> np.ndarray:
+        if cfg.action_scale_per_joint:
+            if len(cfg.action_scale_per_joint) != self.num_actions:
+                raise LwbcError(f"action_scale_per_joint has {len(cfg.action_scale_per_joint)} values, "
+                                f"the robot {self.num_actions} joints")
+            return np.asarray(cfg.action_scale_per_joint, np.float64)
         if cfg.action_scale_effort_fraction > 0:
             return cfg.action_scale_effort_fraction * self.sim._force_hi / self.sim._kp
         return np.full(self.num_actions, cfg.action_scale_rad)

@@ -139,3 +139,31 @@ def test_tracker_teacher_trains_logs_rsl_rl_tags_and_exports_its_contract(tiny_c
         got = module(obs["policy"][:, :175], obs["policy"][:, 175:])
     assert torch.allclose(got, expected, atol=1e-6)
     trainer.close()
+
+
+def test_students_distil_a_tracker_teacher_on_its_robot_and_observation(tiny_clips, tmp_path) -> None:
+    """The distillation task takes gains, observation set and scales from the teacher's contract; a
+    paper-configured task is refused, and the student's contract records the 10 Hz legs."""
+    import dataclasses
+
+    from lwbc.text import make_text_encoder
+    from lwbc.train.student import StudentTrainer, make_student_train_cfg
+    from lwbc.train.student_run import teacher_task_settings
+
+    cfg = make_teacher_train_cfg(num_envs=4, preset="tracker", num_steps_per_env=4, num_mini_batches=1)
+    trainer = TeacherTrainer(cfg, tiny_clips, tmp_path / "run", "tiny")
+    trainer.train(1, progress=False)
+    teacher = str(trainer.export_policy(tmp_path / "teacher.pt"))
+    trainer.close()
+    scale, teacher_task = teacher_task_settings(teacher)
+    assert teacher_task["observation"] == "tracker" and teacher_task["leg_natural_freq_hz"] == 10.0
+    clips = [dataclasses.replace(c, captions=("a robot moves",)) for c in tiny_clips]
+    kw = dict(num_envs=4, steps_per_iteration=4, buffer_capacity=32, batch_size=8, torch_threads=1)
+    student_cfg = make_student_train_cfg("mlp", "compact", action_scale_rad=scale, teacher_task=teacher_task, **kw)
+    student = StudentTrainer(student_cfg, clips, teacher, make_text_encoder("hashing"), tmp_path / "s", "tiny")
+    student.train(1, progress=False)
+    assert student.contract.leg_natural_freq_hz == 10.0
+    student.close()
+    with pytest.raises(LwbcError, match="action scale|needs the task"):
+        StudentTrainer(make_student_train_cfg("mlp", "compact", **kw), clips, teacher, make_text_encoder("hashing"),
+                       tmp_path / "s2", "tiny")
