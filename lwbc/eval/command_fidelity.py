@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -29,6 +30,9 @@ from lwbc.errors import LwbcError
 from lwbc.eval.fidelity import Fidelity, Signature, best_match, compute_signature, family_of_clip, family_spec
 from lwbc.eval.stats import bootstrap_mean_ci
 from lwbc.robot.joints import KEYPOINT_NAMES
+
+if TYPE_CHECKING:
+    from lwbc.eval.drive import Trace
 
 HANDS = [KEYPOINT_NAMES.index("left_hand"), KEYPOINT_NAMES.index("right_hand")]
 FEET = [KEYPOINT_NAMES.index("left_foot"), KEYPOINT_NAMES.index("right_foot")]
@@ -96,6 +100,19 @@ def fidelity_values(fid: Fidelity | None, checks: tuple[str, ...], per_check: bo
     return values
 
 
+def trace_fidelity(trace: Trace, world: int, family: str, references: ReferenceSignatures,
+                   steps: slice = slice(None)) -> dict[str, float]:
+    """Fidelity row values of one world's rollout (over ``steps``) against ``family``'s reference clips."""
+    sl = np.arange(trace.steps)[steps]
+    checks = family_spec(family, tuple(references.clips)).checks
+    if len(sl) < 2:  # one frame shows no behaviour
+        return fidelity_values(None, checks)
+    sig = keypoint_signature(trace.base_pos_w[world, sl], trace.base_quat_wxyz[world, sl],
+                             trace.keypoint_pos_w[world, sl], trace.dt_s, trace.fallen[world, sl])
+    fid = references.score(family, sig, len(sl), trace.dt_s)
+    return fidelity_values(fid, checks)
+
+
 def _normal(text: str) -> str:
     return " ".join(text.lower().split())
 
@@ -153,5 +170,13 @@ FIDELITY_NOTE = ("Command fidelity: what the robot did (travel, heading, hands, 
                  "when every check of its family passes. Mean [95 % bootstrap CI] over episodes.")
 
 
+def command_fidelity_section(rows: pd.DataFrame, render: Callable[[pd.DataFrame], str]) -> list[str]:
+    """Report lines of the command fidelity table (``render`` turns a frame into markdown); none without rows."""
+    table = fidelity_table(rows)
+    return [] if table is None else ["## Command fidelity", "", render(table), "", FIDELITY_NOTE, ""]
+
+
 __all__ = ["SCORE_METRICS", "CHECK_PREFIX", "keypoint_signature", "clip_signature", "ReferenceSignatures",
-           "check_names", "metric_names", "fidelity_values", "resolve_family", "fidelity_table", "FIDELITY_NOTE"]
+           "check_names", "metric_names", "fidelity_values", "trace_fidelity", "resolve_family", "fidelity_table",
+           "FIDELITY_NOTE",
+           "command_fidelity_section"]

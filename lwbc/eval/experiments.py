@@ -9,6 +9,10 @@ per policy: its rows are appended to ``metrics.csv`` when it finishes, with ``ex
 planned (episode, metric) row is present (and whose artifact exists); any other is rerun whole,
 deterministically, and only its missing rows are written.
 
+The text-only experiments (generalisation, transitions, the interpolation endpoints) also write
+command fidelity rows (``command_fidelity``, ``command_fidelity_pass``; generalisation adds
+``fidelity_<check>`` per check of the command's family): :mod:`lwbc.eval.command_fidelity`.
+
 Experiments that follow text (generalisation, interpolation, latent, transitions) are skipped for
 teachers and test policies, the latent experiment also for MLP students (no latent); stability
 runs for every policy. ``[perturbations]`` applies to an experiment whose table sets
@@ -50,10 +54,9 @@ def planned_rows(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPoli
     """Every (episode id, metric) the experiment writes for ``policy``."""
     cfg, where = getattr(suite, experiment), suite.source_path or suite.name
     if experiment == "generalization":
-        return {(e, m) for e in generalization.episode_ids(cfg, commands) for m in generalization.METRICS}
+        return generalization.planned_metrics(cfg, [c.name for c in clips], commands)
     if experiment == "interpolation":
-        ids = interpolation.episode_ids(cfg, StudentAdapter(policy).can_blend_latent)
-        return {(e, m) for e in ids for m in interpolation.METRICS}
+        return interpolation.planned_metrics(cfg, StudentAdapter(policy).can_blend_latent)
     if experiment == "latent":
         return {(e, m) for e, text in zip(latent.episode_ids(cfg), [t for _, t in cfg.commands] * cfg.seeds)
                 for m in latent.metrics_of(cfg, text)}

@@ -239,7 +239,8 @@ def compute_signature(pelvis_pos_w: np.ndarray, pelvis_quat_wxyz: np.ndarray, ha
         right_hand_height_m=float(np.percentile(hand_h[:, 1], PEAK_PERCENTILE)),
         left_foot_height_m=float(np.percentile(foot_h[:, 0], PEAK_PERCENTILE)),
         right_foot_height_m=float(np.percentile(foot_h[:, 1], PEAK_PERCENTILE)),
-        pelvis_height_range_m=float(hi - lo), pelvis_dip_m=float(max(0.0, z[0] - lo)), pelvis_rise_m=float(max(0.0, hi - z[0])),
+        pelvis_height_range_m=float(hi - lo), pelvis_dip_m=float(max(0.0, z[0] - lo)),
+        pelvis_rise_m=float(max(0.0, hi - z[0])),
         forward_lean_deg=math.degrees(float(np.percentile(pitch, PEAK_PERCENTILE)) - pitch[0]),
         touchdowns_per_s=count_touchdowns(contact) / duration, fallen_share=float(np.mean(fell)))
 

@@ -14,11 +14,15 @@ a person would expect. Each (command, seed) episode starts at that clip's first 
   half a cycle later still matches: mean planar pelvis velocity in the start heading frame (m/s),
   mean yaw rate (rad/s), pelvis height spread (m), and the mean and standard deviation of every
   joint angle (rad); clips are described over their first ``length_s`` seconds;
-- ``success``: no fall.
+- ``success``: no fall;
+- ``command_fidelity``, ``command_fidelity_pass`` and ``fidelity_<check>``: what the robot did over the
+  episode against the command family's reference clips (:mod:`lwbc.eval.fidelity`); the family is
+  the row's fourth column, or the family of the expected clip.
 
 The command table (suite ``[generalization] commands`` or ``lwbc eval --commands FILE``) has one
-command per row: ``category, expected_clip, text``; in a file one row per line, split at the first
-two commas (the text may hold commas), blank and ``#`` lines skipped.
+command per row: ``category, expected_clip, text`` (a suite row may add ``family``); in a file one
+row per line, split at the first two commas (the text may hold commas), blank and ``#`` lines
+skipped.
 """
 
 from __future__ import annotations
@@ -27,14 +31,31 @@ import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
 from lwbc.eval import metrics as M
+from lwbc.eval.command_fidelity import ReferenceSignatures, metric_names, trace_fidelity
 from lwbc.eval.drive import (StudentAdapter, Trace, experiment_rows, first_fall_steps, make_free_task, rollout,
                              steps_for, to_heading_frame, yaw_of)
 from lwbc.eval.policies import EvalPolicy
+from lwbc.eval.fidelity import family_of_clip, family_spec
 from lwbc.eval.suite import GENERALIZATION_CATEGORIES, GeneralizationCfg
 from lwbc.sim.randomization import RandomizationCfg
 
 METRICS: tuple[str, ...] = ("motion_quality", "retrieval_accuracy", "success")
+"""Metrics of every episode; the command fidelity metrics follow the family (:func:`episode_metrics`)."""
 TABLE_FORMAT = "'category, expected_clip, text' (category: similar, moderate or different)"
+
+
+def command_family(row: tuple[str, ...]) -> str:
+    """The command family of a table row: its fourth column, else the family of its expected clip."""
+    return row[3] if len(row) > 3 and row[3] else family_of_clip(row[1])
+
+
+def episode_metrics(row: tuple[str, ...], clip_names: list[str]) -> tuple[str, ...]:
+    """Every metric an episode of ``row`` writes (the base metrics alone when its family is unknown:
+    running the experiment then names the problem)."""
+    try:
+        return METRICS + metric_names(command_family(row), clip_names)
+    except LwbcError:
+        return METRICS
 
 
 def parse_command_table(text: str, source: str) -> tuple[tuple[str, str, str], ...]:
@@ -89,27 +110,40 @@ def root_relative_quality(trace: Trace, world: int) -> float:
     return M.compute_motion_quality(kp, kp_ref, trace.joint_pos[world], trace.ref_joint_pos[world])
 
 
-def episode_ids(cfg: GeneralizationCfg, commands: tuple[tuple[str, str, str], ...] | None = None) -> list[str]:
+def episode_ids(cfg: GeneralizationCfg, commands: tuple[tuple[str, ...], ...] | None = None) -> list[str]:
     """Planned episode ids, seed-major."""
     table = commands or cfg.commands
-    return [f"gen:{text}#s{seed}" for seed in range(cfg.seeds) for _, _, text in table]
+    return [f"gen:{row[2]}#s{seed}" for seed in range(cfg.seeds) for row in table]
+
+
+def planned_metrics(cfg: GeneralizationCfg, clip_names: list[str],
+                    commands: tuple[tuple[str, ...], ...] | None = None) -> set[tuple[str, str]]:
+    """Every (episode id, metric) the experiment writes."""
+    table = commands or cfg.commands
+    return {(f"gen:{row[2]}#s{seed}", m) for seed in range(cfg.seeds) for row in table
+            for m in episode_metrics(row, clip_names)}
 
 
 def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, seed: int,
                        randomization: RandomizationCfg, where: str, threads: int = 0,
-                       commands: tuple[tuple[str, str, str], ...] | None = None) -> list[dict[str, object]]:
+                       commands: tuple[tuple[str, ...], ...] | None = None) -> list[dict[str, object]]:
     """Run every (command, seed) episode; return the rows."""
     table = commands or cfg.commands
     if not table:
         raise LwbcError(f"{where}: [generalization] needs commands (in the suite or --commands FILE)")
     names = [c.name for c in clips]
-    for _, clip, text in table:
+    for row in table:
+        clip, text = row[1], row[2]
         if clip not in names:
             raise LwbcError(f"{where}: expected clip {clip!r} of command {text!r} is not in the motion library; "
                             f"clips: {', '.join(names[:30])}")
+        try:
+            family_spec(command_family(row), names)
+        except LwbcError as err:
+            raise LwbcError(f"{where}: [generalization] command {text!r}: {err}") from err
     adapter = StudentAdapter(policy)
-    plan = [(s, cat, names.index(clip), text) for s in range(cfg.seeds) for cat, clip, text in table]
-    task = make_free_task(clips, np.array([p[2] for p in plan]), seed, randomization, threads)
+    plan = [(s, row[0], names.index(row[1]), row[2], command_family(row)) for s in range(cfg.seeds) for row in table]
+    task = make_free_task(clips, np.array([p[2] for p in plan]), seed, randomization, threads, policy=policy)
     try:
         steps = steps_for(cfg.length_s, task.dt_s)
         emb = adapter.encode([p[3] for p in plan])
@@ -117,18 +151,21 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
     finally:
         task.close()
     library = clip_descriptors(clips, steps, trace.dt_s)
+    references = ReferenceSignatures(clips)
     survived = first_fall_steps(trace.fallen)
     rows: list[dict[str, object]] = []
-    for w, (s, category, clip_index, text) in enumerate(plan):
+    for w, (s, category, clip_index, text, family) in enumerate(plan):
         desc = motion_descriptor(trace.joint_pos[w], trace.base_pos_w[w], trace.base_quat_wxyz[w], trace.dt_s)
         fell = bool(trace.fallen[w].any())
         values = {"motion_quality": root_relative_quality(trace, w),
                   "retrieval_accuracy": float(retrieve(desc, library) == clip_index),
                   "success": M.compute_success(fell)}
+        values.update(trace_fidelity(trace, w, family, references))
         rows += experiment_rows(f"gen:{text}#s{s}", text, names[clip_index], str(clips[clip_index].difficulty), s,
                                text, int(survived[w]), fell, category, values)
     return rows
 
 
-__all__ = ["METRICS", "TABLE_FORMAT", "parse_command_table", "motion_descriptor", "clip_descriptors", "retrieve",
-           "root_relative_quality", "episode_ids", "run_generalization"]
+__all__ = ["METRICS", "TABLE_FORMAT", "command_family", "episode_metrics", "parse_command_table", "motion_descriptor",
+           "clip_descriptors", "retrieve", "root_relative_quality", "episode_ids",
+           "planned_metrics", "run_generalization"]

@@ -12,7 +12,11 @@ Metrics per (method, alpha, seed) episode, category = the method: ``jerk_m_per_s
 jerk), ``action_rate_rad_per_s`` (mean ||a_t - a_(t-1)|| / dt), ``success`` (no fall),
 ``direction_deg`` (angle of the pelvis ground displacement in the start heading frame: 0 forward,
 +90 to the left; a blend of forward walking and sideways shuffling should fall in between) and
-``travel_m``. ``interpolation.npz`` holds the pelvis ground paths (seed 0) from the origin.
+``travel_m``. The endpoint episodes (alpha 0 and 1, where the blend is command a or b itself) also
+get ``command_fidelity`` and ``command_fidelity_pass`` against that command's family
+(``family_a`` / ``family_b``, else inferred from the text as in
+:func:`lwbc.eval.command_fidelity.resolve_family`). ``interpolation.npz`` holds the pelvis ground
+paths (seed 0) from the origin.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from lwbc.eval import metrics as M
+from lwbc.eval.command_fidelity import SCORE_METRICS, ReferenceSignatures, resolve_family, trace_fidelity
 from lwbc.eval.drive import (StudentAdapter, Trace, action_rate_per_step, clip_index_of, experiment_rows,
                              first_fall_steps, jerk_per_step, make_free_task, rollout, steps_for, to_heading_frame,
                              yaw_of)
@@ -52,6 +57,15 @@ def episode_ids(cfg: InterpolationCfg, can_blend_latent: bool) -> list[str]:
     return [f"interp:{m}:a={a:.3f}#s{s}" for m in methods for s in range(cfg.seeds) for a in cfg.alphas]
 
 
+def planned_metrics(cfg: InterpolationCfg, can_blend_latent: bool) -> set[tuple[str, str]]:
+    """Every (episode id, metric) the experiment writes (fidelity at the endpoints only)."""
+    out = set()
+    for episode in episode_ids(cfg, can_blend_latent):
+        alpha = float(episode.split("a=")[1].split("#")[0])
+        out |= {(episode, m) for m in METRICS + (SCORE_METRICS if alpha in (0.0, 1.0) else ())}
+    return out
+
+
 def _episode_values(trace: Trace, w: int) -> dict[str, float]:
     base = trace.base_pos_w[w]
     yaw0 = float(yaw_of(trace.base_quat_wxyz[w, 0]))
@@ -77,7 +91,7 @@ def run_interpolation(cfg: InterpolationCfg, clips: list, policy: EvalPolicy, se
     for method in METHODS:
         if method == "latent" and not adapter.can_blend_latent:
             continue
-        task = make_free_task(clips, np.full(len(plan_alpha), start), seed, randomization, threads)
+        task = make_free_task(clips, np.full(len(plan_alpha), start), seed, randomization, threads, policy=policy)
         try:
             if method == "latent":
                 controller = adapter.latent_blend_controller(ea, eb, plan_alpha)
@@ -89,6 +103,9 @@ def run_interpolation(cfg: InterpolationCfg, clips: list, policy: EvalPolicy, se
             task.close()
     rows: list[dict[str, object]] = []
     any_trace = next(iter(traces.values()))
+    endpoint = {0.0: resolve_family(cfg.command_a, cfg.family_a or None, clips, adapter.encode)["family"],
+                1.0: resolve_family(cfg.command_b, cfg.family_b or None, clips, adapter.encode)["family"]}
+    references = ReferenceSignatures(clips)
     com = np.full((len(METHODS), len(alphas), any_trace.steps, 2), np.nan)
     for m, method in enumerate(METHODS):
         trace = traces.get(method)
@@ -100,13 +117,18 @@ def run_interpolation(cfg: InterpolationCfg, clips: list, policy: EvalPolicy, se
                 path = trace.base_pos_w[w, :, :2]
                 com[m, w % len(alphas)] = path - path[0]
             item = f"{method} alpha={alpha:.2f}"
+            values = _episode_values(trace, w)
+            if float(alpha) in endpoint:
+                fid = trace_fidelity(trace, w, str(endpoint[float(alpha)]), references)
+                values.update({m: fid[m] for m in SCORE_METRICS})
             rows += experiment_rows(f"interp:{method}:a={alpha:.3f}#s{s}", item, clips[start].name,
                                    str(clips[start].difficulty), int(s), f"{cfg.command_a} | {cfg.command_b}",
-                                   int(survived[w]), bool(trace.fallen[w].any()), method, _episode_values(trace, w))
+                                   int(survived[w]), bool(trace.fallen[w].any()), method, values)
     artifact_dir.mkdir(parents=True, exist_ok=True)
     np.savez(artifact_dir / "interpolation.npz", alpha=alphas, method=np.array(METHODS), com_xy=com,
              time_s=any_trace.time_s, command_a=np.array(cfg.command_a), command_b=np.array(cfg.command_b))
     return rows
 
 
-__all__ = ["METHODS", "METRICS", "travel_direction_deg", "blend_embeddings", "episode_ids", "run_interpolation"]
+__all__ = ["METHODS", "METRICS", "travel_direction_deg", "blend_embeddings", "episode_ids", "planned_metrics",
+           "run_interpolation"]

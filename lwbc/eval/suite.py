@@ -31,11 +31,13 @@ whether to record MCAP files::
     mcap = false
 
     # paper experiments (lwbc.eval.experiments): a table that is present runs after the episodes
-    [generalization]        # unseen commands: [category, expected_clip, text] rows, length_s, seeds, perturbed
-    [interpolation]         # command_a, command_b, alphas, start_clip, length_s, seeds, perturbed
+    [generalization]        # unseen commands: [category, expected_clip, text(, family)] rows, length_s, seeds,
+                            # perturbed
+    [interpolation]         # command_a, command_b, alphas, start_clip, length_s, seeds, perturbed, family_a, family_b
     [latent]                # commands ([category, text]), mirrors ([text, text]), start_clip, length_s,
                             # seeds, standing_s, neighbors, perturbed
-    [transitions]           # sequences (lists of commands), hold_s, window_s, start_clip, seeds, perturbed
+    [transitions]           # sequences (lists of commands), hold_s, window_s, start_clip, seeds, perturbed,
+                            # families (lists parallel to sequences)
     [stability]             # clips, length_s, seeds, perturbed (default true: the [perturbations] above)
 
 Every key is optional except ``format_version`` and ``name``; an unknown key, a wrong type or
@@ -133,8 +135,10 @@ class RecordingCfg:
 class GeneralizationCfg:
     """``[generalization]``: unseen text commands scored against the clip a person would expect."""
 
-    commands: tuple[tuple[str, str, str], ...] = ()
-    """``[category, expected_clip, text]`` rows; category is similar, moderate or different."""
+    commands: tuple[tuple[str, ...], ...] = ()
+    """``[category, expected_clip, text]`` or ``[category, expected_clip, text, family]`` rows; category is
+    similar, moderate or different; the command family (:data:`lwbc.eval.fidelity.FAMILIES`) scores its
+    command fidelity (default: the family of the expected clip)."""
     length_s: float = 4.0
     seeds: int = 1
     perturbed: bool = False
@@ -153,6 +157,10 @@ class InterpolationCfg:
     length_s: float = 4.0
     seeds: int = 1
     perturbed: bool = False
+    family_a: str = ""
+    """Command family of ``command_a`` for the alpha = 0 episodes' command fidelity ("": inferred from the text)."""
+    family_b: str = ""
+    """Command family of ``command_b`` (alpha = 1)."""
 
 
 @dataclass(frozen=True)
@@ -185,6 +193,8 @@ class TransitionsCfg:
     start_clip: str = ""
     seeds: int = 1
     perturbed: bool = False
+    families: tuple[tuple[str, ...], ...] = ()
+    """Command family of every command, one list per sequence ("" or no lists: inferred from the text)."""
 
 
 @dataclass(frozen=True)
@@ -264,7 +274,11 @@ class SuiteCfg:
                     raise LwbcError(f"{where}: [{table}] {key} must be > 0, got {value}")
         gen, lat, tra, interp = self.generalization, self.latent, self.transitions, self.interpolation
         if gen is not None:
-            for category, _, text in gen.commands:
+            for row in gen.commands:
+                if len(row) not in (3, 4):
+                    raise LwbcError(f"{where}: [generalization] commands: each row is [category, expected_clip, "
+                                    f"text] or [category, expected_clip, text, family], got {list(row)}")
+                category, text = row[0], row[2]
                 if category not in GENERALIZATION_CATEGORIES:
                     raise LwbcError(f"{where}: [generalization] commands: " + choices_message(
                         "category", category, GENERALIZATION_CATEGORIES) + f" (command {text!r})")
@@ -281,6 +295,9 @@ class SuiteCfg:
                 raise LwbcError(f"{where}: [latent] neighbors must be >= 1, got {lat.neighbors}")
         if tra is not None and any(not seq for seq in tra.sequences):
             raise LwbcError(f"{where}: [transitions] sequences: every sequence needs at least one command")
+        if tra is not None and tra.families and [len(f) for f in tra.families] != [len(s) for s in tra.sequences]:
+            raise LwbcError(f"{where}: [transitions] families: one list per sequence, one family per command (sequence "
+                            f"lengths {[len(s) for s in tra.sequences]}, got {[len(f) for f in tra.families]})")
 
 
 EXPERIMENT_TABLES: tuple[str, ...] = ("generalization", "interpolation", "latent", "transitions", "stability")

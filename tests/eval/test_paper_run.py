@@ -78,7 +78,10 @@ def test_every_experiment_writes_rows_with_experiment_and_category(paper_run) ->
     assert "latent" not in set(rows[rows["policy"] == "mlp"]["experiment"])  # an MLP has no latent
     gen = cvae[cvae["experiment"] == "generalization"]
     assert set(gen["category"]) == {"similar", "different"}
-    assert set(gen["metric"]) == {"motion_quality", "retrieval_accuracy", "success"}
+    from lwbc.eval.fidelity import ALL_CHECKS
+
+    fidelity = {"command_fidelity", "command_fidelity_pass"} | {f"fidelity_{c}" for c in ALL_CHECKS}
+    assert set(gen["metric"]) == {"motion_quality", "retrieval_accuracy", "success"} | fidelity
     assert set(rows[rows["experiment"] == "interpolation"]["category"]) == {"latent", "text"}
 
 
@@ -171,7 +174,7 @@ def test_experiment_tables_are_strict() -> None:
         parse_suite(head + '[generalization]\ncommands = [["far", "walk", "go"]]\n', "x.toml")
     with pytest.raises(LwbcError, match=r"\[latent\] mirrors: 'b' is not one of the \[latent\] commands"):
         parse_suite(head + '[latent]\ncommands = [["w", "a"]]\nmirrors = [["a", "b"]]\n', "x.toml")
-    with pytest.raises(LwbcError, match=r"\[generalization\] commands must be a list of lists of 3 strings"):
+    with pytest.raises(LwbcError, match=r"\[generalization\] commands: each row is \[category, expected_clip, text\]"):
         parse_suite(head + '[generalization]\ncommands = [["similar", "walk"]]\n', "x.toml")
     with pytest.raises(LwbcError, match=r"\[interpolation\] alphas must be a non-empty list of numbers in \[0, 1\]"):
         parse_suite(head + "[interpolation]\nalphas = [1.5]\n", "x.toml")
@@ -186,7 +189,7 @@ def test_paper_and_smoke_suites_run_every_experiment() -> None:
     for suite_name in ("paper", "smoke"):
         suite = load_suite(suite_name)
         assert all(getattr(suite, table) is not None for table in EXPERIMENT_TABLES)
-        assert {clip for _, clip, _ in suite.generalization.commands} <= names
+        assert {row[1] for row in suite.generalization.commands} <= names
         assert set(suite.stability.clips) <= names
     paper = load_suite("paper")
     assert len(paper.generalization.commands) >= 15 and paper.stability.length_s == 20.0
