@@ -84,13 +84,15 @@ class ExplicitResetTask(TrackingTask):
 
 
 def make_free_task(clips: list, clip_index: np.ndarray, seed: int, randomization: RandomizationCfg,
-                   threads: int = 0) -> TrackingTask:
-    """A task of ``len(clip_index)`` worlds, each at its clip's first frame, that only falls can end."""
+                   threads: int = 0, policy: EvalPolicy | None = None) -> TrackingTask:
+    """A task of ``len(clip_index)`` worlds, each at its clip's first frame, that only falls can end;
+    on the robot (PD gains) and observation set the ``policy``'s contract fixes."""
     n = int(len(clip_index))
     if n < 1:
         raise LwbcError("an experiment batch needs at least one world")
     cfg = TaskCfg(num_envs=n, seed=seed, threads=threads, randomization=randomization, episode_length_s=1e9,
-                  curriculum=False, max_keypoint_err_m=math.inf, max_keypoint_height_err_m=math.inf)
+                  curriculum=False, max_keypoint_err_m=math.inf, max_keypoint_height_err_m=math.inf, terminate=False,
+                  **(policy.task_overrides if policy is not None else {}))  # type: ignore[arg-type]
     task = ExplicitResetTask(cfg, clips)
     task.reset(np.arange(n), clip=np.asarray(clip_index, np.int64), time_s=np.zeros(n))
     return task

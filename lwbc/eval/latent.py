@@ -108,7 +108,7 @@ def run_latent(cfg: LatentCfg, clips: list, policy: EvalPolicy, seed: int, rando
     cats = [c for c, _ in cfg.commands]
     start = clip_index_of(clips, cfg.start_clip, "[latent] start_clip")
     plan = [(s, k) for s in range(cfg.seeds) for k in range(len(texts))]
-    task = make_free_task(clips, np.full(len(plan), start), seed, randomization, threads)
+    task = make_free_task(clips, np.full(len(plan), start), seed, randomization, threads, policy=policy)
     try:
         emb = adapter.encode([texts[k] for _, k in plan])
         trace = rollout(task, adapter.text_controller(lambda t: emb), steps_for(cfg.length_s, task.dt_s))

@@ -55,6 +55,17 @@ class EvalPolicy:
         self.text_encoder = text_encoder
         """Id of the text encoder a student uses (None otherwise)."""
 
+    @property
+    def task_overrides(self) -> dict[str, object]:
+        """Task settings this policy needs (robot PD gains, teacher observation set; see
+        :func:`lwbc.train.task.task_overrides_for_contract`); none for test policies."""
+        contract = getattr(getattr(self, "policy", None), "contract", None)
+        if contract is None:
+            return {}
+        from lwbc.train.task import task_overrides_for_contract
+
+        return task_overrides_for_contract(contract)
+
     def start(self, task: TrackingTask, commands: list[str]) -> None:
         """Forget all per-world state before a new batch of episodes (one command per world)."""
 
@@ -188,7 +199,13 @@ def check_contract(meta: dict[str, Any]) -> None:
     if meta["kind"] != "teacher":
         checks += [("history_rate_hz", got.history_rate_hz, want.history_rate_hz),
                    ("history_steps", got.history_steps, want.history_steps)]
-    checks += [(f"layouts.{k}", got.layouts.get(k), want.layouts[k]) for k in needed]
+    from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS
+
+    for k in needed:
+        have = got.layouts.get(k)
+        if k == "reference" and _as_tuples(have) in [_as_tuples(v) for v in TEACHER_REFERENCE_LAYOUTS.values()]:
+            continue  # either teacher observation set: the task builds the one the contract names
+        checks.append((f"layouts.{k}", have, want.layouts[k]))
     for what, have, expected in checks:
         if _as_tuples(have) != _as_tuples(expected):
             raise LwbcError(f"{source}: observation contract does not match this lwbc: {what} is {have}, "

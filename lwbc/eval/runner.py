@@ -136,16 +136,19 @@ def batches(episodes: list[Episode], max_worlds: int) -> list[list[Episode]]:
     return [episodes[i:i + max_worlds] for i in range(0, len(episodes), max_worlds)]
 
 
-def make_eval_task_cfg(num_envs: int, seed: int, threads: int, randomization: RandomizationCfg) -> TaskCfg:
+def make_eval_task_cfg(num_envs: int, seed: int, threads: int, randomization: RandomizationCfg,
+                       overrides: dict[str, object] | None = None) -> TaskCfg:
     """The tracking task of an evaluation batch: no curriculum, no time limit, no training terminations.
 
-    Evaluation applies its own success rule; the task's termination thresholds are set where
-    nothing can reach them, and its ``terminated`` flags are never read either.
+    Evaluation applies its own success rule; the task's terminations are switched off, and its
+    ``terminated`` flags are never read either. ``overrides`` are the settings the policy's contract
+    fixes (PD gains, observation set: ``EvalPolicy.task_overrides``).
     """
     names = {f.name for f in fields(TaskCfg)}
     off = {k: v for k, v in _TRAINING_TERMINATIONS_OFF.items() if k in names}
     return TaskCfg(num_envs=num_envs, seed=seed, threads=threads, randomization=randomization,
-                   episode_length_s=1e9, curriculum=False, **off)  # type: ignore[arg-type]
+                   episode_length_s=1e9, curriculum=False, terminate=False, **off,
+                   **(overrides or {}))  # type: ignore[arg-type]
 
 
 def file_stem(text: str) -> str:
@@ -235,7 +238,8 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
     if policy.needs_text and any(not e.command for e in batch):
         missing = next(e.clip for e in batch if not e.command)
         raise LwbcError(f"clip {missing!r} has no caption, so the student {policy.source} has no command for it")
-    task = ExplicitResetTask(make_eval_task_cfg(n, seed, threads, make_suite_randomization(suite)), clips)
+    task = ExplicitResetTask(make_eval_task_cfg(n, seed, threads, make_suite_randomization(suite),
+                                                policy.task_overrides), clips)
     recorder: EpisodeRecorder | None = None
     try:
         task.reset(np.arange(n), clip=np.array([e.clip_index for e in batch]), time_s=np.zeros(n))

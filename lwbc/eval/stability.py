@@ -55,7 +55,7 @@ def run_stability(cfg: StabilityCfg, clips: list, policy: EvalPolicy, seed: int,
     if getattr(policy, "needs_text", False) and not all(commands):
         missing = next(clips[i].name for (_, i), c in zip(plan, commands) if not c)
         raise LwbcError(f"{where}: [stability] clip {missing!r} has no caption for the student to follow")
-    task = make_free_task(clips, np.array([i for _, i in plan]), seed, randomization, threads)
+    task = make_free_task(clips, np.array([i for _, i in plan]), seed, randomization, threads, policy=policy)
     try:
         steps = steps_for(cfg.length_s, task.dt_s)
         trace = rollout(task, policy_controller(policy, task, commands), steps)
