@@ -143,7 +143,7 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
             raise LwbcError(f"{where}: [generalization] command {text!r}: {err}") from err
     adapter = StudentAdapter(policy)
     plan = [(s, row[0], names.index(row[1]), row[2], command_family(row)) for s in range(cfg.seeds) for row in table]
-    task = make_free_task(clips, np.array([p[2] for p in plan]), seed, randomization, threads)
+    task = make_free_task(clips, np.array([p[2] for p in plan]), seed, randomization, threads, policy=policy)
     try:
         steps = steps_for(cfg.length_s, task.dt_s)
         emb = adapter.encode([p[3] for p in plan])

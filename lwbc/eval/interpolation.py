@@ -91,7 +91,7 @@ def run_interpolation(cfg: InterpolationCfg, clips: list, policy: EvalPolicy, se
     for method in METHODS:
         if method == "latent" and not adapter.can_blend_latent:
             continue
-        task = make_free_task(clips, np.full(len(plan_alpha), start), seed, randomization, threads)
+        task = make_free_task(clips, np.full(len(plan_alpha), start), seed, randomization, threads, policy=policy)
         try:
             if method == "latent":
                 controller = adapter.latent_blend_controller(ea, eb, plan_alpha)

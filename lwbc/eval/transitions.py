@@ -104,7 +104,7 @@ def run_transitions(cfg: TransitionsCfg, clips: list, policy: EvalPolicy, seed: 
     texts = sorted({t for seq in cfg.sequences for t in seq})
     table = adapter.encode(texts)
     families = sequence_families(cfg, clips, adapter.encode)
-    task = make_free_task(clips, np.full(len(plan), start), seed, randomization, threads)
+    task = make_free_task(clips, np.full(len(plan), start), seed, randomization, threads, policy=policy)
     try:
         hold = steps_for(cfg.hold_s, task.dt_s)
         steps = hold * longest
