@@ -8,6 +8,12 @@ lines and lines starting with ``#`` are skipped. Example::
 
     A person walks forward briskly then stops: 4.0
     (A man waves his right hand): (5.0)
+    [turn_left] spin to face the door: 3
+
+A bracketed prefix ``[family]`` names the command's family for command fidelity
+(:data:`lwbc.eval.fidelity.FAMILIES`); without it ``lwbc run`` infers the family from the text
+(:func:`lwbc.eval.command_fidelity.resolve_family`). The family is not part of the text the
+policy reads.
 
 Commands run back to back without resets: command ``i`` is active on ``[start_i, start_i +
 duration_i)`` of simulated time. Any malformed line raises one :class:`LwbcError` naming the
@@ -30,6 +36,7 @@ from lwbc.errors import LwbcError
 PLAN_FORMAT = "'<text command>: <seconds>' (e.g. 'A man waves his right hand: 5.0')"
 _QUOTES = {'"': '"', "'": "'", "\u201c": "\u201d", "\u2018": "\u2019"}
 _BULLET = re.compile(r"^(?:[-*\u2022])\s+")
+_FAMILY = re.compile(r"^\[\s*([A-Za-z0-9_]+)\s*\]\s*")
 _DURATION = re.compile(r"^\(?\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(?:s|sec|secs|seconds?)?\s*\)?$",
                        re.IGNORECASE)
 
@@ -44,6 +51,8 @@ class PlanCommand:
     """How long the command is held (simulated seconds, > 0)."""
     line: int
     """1-based line of the plan it came from."""
+    family: str = ""
+    """Command family named by a ``[family]`` prefix ("": inferred from the text)."""
 
     def __post_init__(self) -> None:
         if not self.text.strip():
@@ -84,7 +93,8 @@ class Plan:
     def to_dict(self) -> dict[str, object]:
         """JSON-ready form (stored in rollout metadata)."""
         return {"source": self.source,
-                "commands": [{"text": c.text, "duration_s": c.duration_s, "line": c.line} for c in self.commands]}
+                "commands": [{"text": c.text, "duration_s": c.duration_s, "line": c.line,
+                              **({"family": c.family} if c.family else {})} for c in self.commands]}
 
 
 def _strip_quotes(text: str) -> str:
@@ -116,6 +126,10 @@ def parse_plan_line(line: str, number: int, source: str = "<plan>") -> PlanComma
         raise LwbcError(f"{where}: no ':' between command and duration in {line.strip()!r}; "
                         f"expected {PLAN_FORMAT}")
     text_part, duration_part = body.rsplit(":", 1)
+    text_part = text_part.strip()
+    family = _FAMILY.match(text_part)
+    if family:
+        text_part = text_part[family.end():]
     # A quote may close the text before the colon ('"walk": 4.0') rather than the whole line.
     text = _strip_parens(_strip_quotes(text_part.strip()))
     match = _DURATION.match(duration_part.strip())
@@ -127,7 +141,7 @@ def parse_plan_line(line: str, number: int, source: str = "<plan>") -> PlanComma
         raise LwbcError(f"{where}: empty command text before ':'; expected {PLAN_FORMAT}")
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise LwbcError(f"{where}: duration must be positive, got {duration_s:g} s")
-    return PlanCommand(text=text, duration_s=duration_s, line=number)
+    return PlanCommand(text=text, duration_s=duration_s, line=number, family=family.group(1) if family else "")
 
 
 def parse_plan(text: str, source: str = "<plan>") -> Plan:

@@ -10,12 +10,21 @@ Falls use the tracking task's termination thresholds (pelvis below ``fall_height
 base tilted past ``max_tilt_gravity_z``); a fall is a step where the robot goes from upright
 to fallen, so a robot that gets up and falls again counts twice. A simulator failure (NaN or
 MuJoCo warning; the simulator puts the world back at home) is counted separately.
+
+Command fidelity (:mod:`lwbc.eval.fidelity`): every plan line's time span is summarised as a
+behaviour signature (pelvis travel in the heading frame at the line's start, yaw change, hand and
+foot heights, pelvis dip and rise, touchdowns per second) and scored against its family's
+reference clips (the built-in library by default) over the same duration. The family is the
+line's ``[family]`` prefix, else the family of the caption the text equals, else of the caption
+nearest to it in the policy's text-embedding space (:func:`lwbc.eval.command_fidelity.resolve_family`);
+each per-command entry of the summary reports the family, how it was found, the signature, the
+checks and ``command_fidelity``.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from lwbc.errors import LwbcError
+from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, resolve_family
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.plan import Plan
 from lwbc.eval.provenance import encoder_for
@@ -38,6 +48,9 @@ FALL_HEIGHT_M: float = TaskCfg.fall_height_m
 MAX_TILT_GRAVITY_Z: float = TaskCfg.max_tilt_gravity_z
 """Base-frame gravity z above which the robot counts as fallen (tilted past 60 degrees)."""
 DEFAULT_TEXT_RATE_HZ = 10.0
+FIDELITY_KEYS: tuple[str, ...] = ("family", "family_source", "family_caption", "family_similarity", "signature",
+                                  "command_fidelity", "fidelity_passed", "reference_clip", "checks")
+"""Keys command fidelity adds to a run summary (per command; ``command_fidelity`` also overall)."""
 
 
 def is_fallen(base_pos_w: np.ndarray, base_quat_wxyz: np.ndarray) -> np.ndarray:
@@ -125,11 +138,13 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
              randomize: bool = True, encoder: TextEncoder | None = None,
              text_rate_hz: float = DEFAULT_TEXT_RATE_HZ, log_cfg: McapLogCfg | None = None,
              metadata: Mapping[str, str] | None = None, checkpoint: str | os.PathLike[str] | None = None,
-             suite: str = "plan") -> RolloutResult:
+             suite: str = "plan", reference_clips: list | None = None, fidelity: bool = True) -> RolloutResult:
     """Run one world with a student ``policy`` through ``plan`` and record it to ``out_mcap``.
 
     ``encoder`` defaults to the one named in the policy's metadata. ``metadata`` replaces the
     default ``lwbc`` record (built from ``suite``, ``seed``, ``checkpoint`` and the policy).
+    ``reference_clips`` are the clips command fidelity compares with (default: the built-in
+    library, retargeted once and cached); ``fidelity=False`` leaves command fidelity out.
     """
     if policy.kind == "teacher":
         raise LwbcError("lwbc run drives a language-conditioned student (cvae or mlp); got a teacher policy, "
@@ -138,16 +153,56 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
     check_encoder_matches(policy.meta, encoder)
     sim = BatchedSim(make_sim_cfg(1, seed=seed, threads=1, randomization=make_randomization_cfg(enabled=randomize)))
     try:
-        return _run(policy, plan, out_mcap, sim, seed, randomize, encoder, text_rate_hz, log_cfg, metadata,
-                    checkpoint, suite)
+        result = _run(policy, plan, out_mcap, sim, seed, randomize, encoder, text_rate_hz, log_cfg, metadata,
+                      checkpoint, suite, fidelity, reference_clips)
     finally:
         sim.close()
+    return result
+
+
+def _default_references() -> list:
+    """The retargeted built-in library (built once, then read from the cache)."""
+    from lwbc.train.run import resolve_motions
+
+    return resolve_motions("builtin")[0]
+
+
+def plan_families(plan: Plan, clips: list, encode: Callable[[list[str]], np.ndarray]) -> list[dict[str, Any]]:
+    """The family of every plan line and how it was found (a bad ``[family]`` names its line)."""
+    out = []
+    for command in plan.commands:
+        try:
+            out.append(resolve_family(command.text, command.family or None, clips, encode))
+        except LwbcError as err:
+            raise LwbcError(f"{plan.source}:{command.line}: {err}") from err
+    return out
+
+
+def plan_fidelity(families: list[dict[str, Any]], command_index: np.ndarray, qpos: np.ndarray,
+                  keypoints_pos_w: np.ndarray, fallen: np.ndarray, dt_s: float, clips: list) -> list[dict[str, Any]]:
+    """Per plan line (``families`` from :func:`plan_families`): family, signature, checks, ``command_fidelity``."""
+    references = ReferenceSignatures(clips)
+    out: list[dict[str, Any]] = []
+    for i, found in enumerate(families):
+        entry: dict[str, Any] = dict(found)
+        rows = np.flatnonzero(command_index == i)
+        entry.update({"signature": None, "command_fidelity": None, "fidelity_passed": None, "reference_clip": None,
+                      "checks": []})
+        if rows.size >= 2:
+            sig = keypoint_signature(qpos[rows, :3], qpos[rows, 3:7], keypoints_pos_w[rows], dt_s, fallen[rows])
+            entry["signature"] = sig.to_dict()
+            fid = references.score(str(entry["family"]), sig, int(rows.size), dt_s)
+            if fid is not None:
+                entry.update({"command_fidelity": fid.command_fidelity, "fidelity_passed": fid.passed,
+                              "reference_clip": fid.reference_clip, "checks": [c.to_dict() for c in fid.checks]})
+        out.append(entry)
+    return out
 
 
 def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, sim: BatchedSim, seed: int,
          randomize: bool, encoder: TextEncoder, text_rate_hz: float, log_cfg: McapLogCfg | None,
          metadata: Mapping[str, str] | None, checkpoint: str | os.PathLike[str] | None,
-         suite: str) -> RolloutResult:
+         suite: str, fidelity: bool, reference_clips: list | None) -> RolloutResult:
     dt = sim.dt_s
     stride = 1.0 / (text_rate_hz * dt)
     if not (text_rate_hz > 0 and stride >= 1 and abs(stride - round(stride)) < 1e-6):
@@ -161,6 +216,11 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
     commands = [{"text": c.text, "start_s": float(s), "duration_s": c.duration_s}
                 for c, s in zip(plan.commands, starts)]
     embeddings = encoder.encode([c.text for c in plan.commands])
+    clips: list = []
+    families: list[dict[str, Any]] = []
+    if fidelity:  # resolved before simulating, so a bad [family] fails at once
+        clips = reference_clips if reference_clips is not None else _default_references()
+        families = plan_families(plan, clips, encoder.encode)
     joint_names = list(policy.contract.joint_names)
     writer = None
     if out_mcap is not None:
@@ -173,6 +233,7 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
     targets_log = np.zeros((n_steps, sim.num_actions))
     joint_vel_log = np.zeros((n_steps, sim.num_actions))
     failed_log = np.zeros(n_steps, bool)
+    keypoints_log = np.zeros((n_steps, *sim.keypoint_pos_w.shape[1:]))
     policy.reset()
     emb_index = 0
     try:
@@ -181,6 +242,7 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
             if k % stride == 0:
                 emb_index = ci
             qpos, qvel = sim.qpos[0].copy(), sim.qvel[0].copy()
+            keypoints_log[k] = sim.keypoint_pos_w[0]
             targets = policy.act({"proprio": sim.proprio_obs(), "text_emb": embeddings[emb_index][None]})
             latent = policy.latent() if hasattr(policy, "latent") else None
             info = sim.step(np.asarray(targets, np.float64))
@@ -195,6 +257,12 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
         fallen = is_fallen(qpos_log[:, :3], qpos_log[:, 3:7])
         summary = summarize_steps(time_s, qpos_log, targets_log, joint_vel_log, command_index, commands, dt,
                                   fallen, failed_log)
+        if fidelity:
+            per_line = plan_fidelity(families, command_index, qpos_log, keypoints_log, fallen, dt, clips)
+            for entry, extra in zip(summary["commands"], per_line):
+                entry.update(extra)
+            scores = [e["command_fidelity"] for e in per_line if e["command_fidelity"] is not None]
+            summary["command_fidelity"] = float(np.mean(scores)) if scores else None
         summary["seed"] = int(seed)
         summary["randomization"] = bool(randomize)
         summary["out_mcap"] = None if writer is None else str(writer.path)
@@ -208,5 +276,5 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
                          final_qpos=sim.qpos[0].copy())
 
 
-__all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "DEFAULT_TEXT_RATE_HZ", "is_fallen", "fall_onsets", "count_falls",
-           "summarize_steps", "RolloutResult", "run_plan"]
+__all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "DEFAULT_TEXT_RATE_HZ", "FIDELITY_KEYS", "is_fallen", "fall_onsets", "count_falls",
+           "summarize_steps", "RolloutResult", "plan_families", "plan_fidelity", "run_plan"]

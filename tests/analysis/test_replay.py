@@ -98,14 +98,18 @@ def test_read_back_matches_the_run(recorded: SimpleNamespace) -> None:
 
 def test_summary_equals_what_the_run_printed(recorded: SimpleNamespace) -> None:
     """`lwbc replay --summary` must report the same falls and metrics as the run itself."""
+    from lwbc.eval.rollout import FIDELITY_KEYS
+
     replayed = replay.summarize_rollout(replay.read_rollout(recorded.out))
-    expected = {k: v for k, v in recorded.result.summary.items() if k not in ("out_mcap", "randomization")}
+    # command fidelity is the run's own report (it needs the reference library); replay recomputes the rest
+    expected = {k: v for k, v in recorded.result.summary.items()
+                if k not in ("out_mcap", "randomization", *FIDELITY_KEYS)}
     # pytest.approx compares flat mappings only (newer pytest refuses nested ones): per-command rows apart
     commands = expected.pop("commands")
     assert {k: replayed[k] for k in expected} == pytest.approx(expected)
     assert len(replayed["commands"]) == len(commands)
     for got, want in zip(replayed["commands"], commands):
-        assert got == pytest.approx(want)
+        assert got == pytest.approx({k: v for k, v in want.items() if k not in FIDELITY_KEYS})
 
 
 def test_truncated_file_replays_up_to_last_complete_step_with_warning(recorded: SimpleNamespace) -> None:

@@ -91,3 +91,12 @@ def test_command_index_follows_cumulative_start_times() -> None:
     np.testing.assert_allclose(plan.start_times_s, [0.0, 4.0, 9.0])
     idx = plan.command_index_at(np.array([0.0, 3.99, 4.0, 8.99, 9.0, 50.0]))
     assert idx.tolist() == [0, 0, 1, 1, 2, 2]
+
+
+def test_family_prefix_names_the_family_and_leaves_the_text() -> None:
+    """'[turn_left] spin: 3' runs the text 'spin' and scores it as turn_left; without a prefix no family."""
+    plan = parse_plan('[turn_left] spin to face the door: 3\n- [ walk_forward ] "go": 2\nwave: 1\n')
+    assert [(c.text, c.family) for c in plan.commands] == [("spin to face the door", "turn_left"),
+                                                          ("go", "walk_forward"), ("wave", "")]
+    assert plan.to_dict()["commands"][0]["family"] == "turn_left" and "family" not in plan.to_dict()["commands"][2]
+    assert parse_plan_line("[a b] walk: 1", 1).text == "[a b] walk"  # not a family name: part of the text
