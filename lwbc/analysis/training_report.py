@@ -29,10 +29,24 @@ STUDENT_CURVE_KEYS = (
     ("kl", "KL(q(z | o, v) || N(0, I)) (CVAE)"),
     ("terminated", "terminations per world-step"),
 )
-TRACKING_METRICS = (("success", "success", "{:.1%}"), ("motion_quality", "motion quality", "{:.3f}"),
+TRACKING_METRICS = (("success", "success (README rule)", "{:.1%}"),
+                    ("motion_quality", "paper motion quality", "{:.3f}"),
                     ("keypoint_error_mm", "keypoint error (mm)", "{:.0f}"),
                     ("root_keypoint_error_mm", "root-relative keypoint error (mm)", "{:.0f}"),
+                    ("root_pos_error_m", "root position error (m)", "{:.2f}"),
+                    ("root_yaw_error_deg", "heading error (deg)", "{:.1f}"),
+                    ("contact_agreement", "contact agreement", "{:.0%}"),
                     ("joint_error_rad", "joint error (rad)", "{:.3f}"))
+"""Columns of the tracking tables (a metric an older evaluation lacks shows n/a), then ``failures``."""
+
+
+def failures_cell(counts: dict[str, Any] | None) -> str:
+    """``reason count`` pairs of a ``summary.json`` ``failure_reasons`` entry ("none" / "n/a")."""
+    if not counts:
+        return "n/a"
+    parts = [f"{reason} {entry['count']}" for reason, entry in sorted(counts.items())
+             if isinstance(entry, dict) and "count" in entry]
+    return ", ".join(parts) or "none"
 
 
 def read_run(run_dir: str | Path) -> dict[str, Any]:
@@ -147,31 +161,35 @@ def tracking_table(summary: dict, policy: str) -> str:
     for name, values in rows:
         lines.append(f"| {name} | " + " | ".join(_cell(values.get(key), fmt) for key, _, fmt in TRACKING_METRICS)
                      + " |")
+    lines.append("\nFailures (all clips): " + failures_cell(aggregates.get("failure_reasons")))
     return "\n".join(lines) + "\n"
 
 
 def comparison_table(summary: dict, policies: list[str], group: str = "overall") -> str:
     """One row per policy of the tracking metrics (``group``: overall, easy or hard)."""
-    lines = ["| policy | " + " | ".join(label for _, label, _ in TRACKING_METRICS) + " |",
-             "|---" * (len(TRACKING_METRICS) + 1) + "|"]
+    lines = ["| policy | " + " | ".join(label for _, label, _ in TRACKING_METRICS) + " | failures |",
+             "|---" * (len(TRACKING_METRICS) + 2) + "|"]
     for policy in policies:
         aggregates = summary["aggregates"][policy]
         values = aggregates["overall"] if group == "overall" else aggregates.get("by_difficulty", {}).get(group, {})
+        failures = failures_cell(aggregates.get("failure_reasons")) if group == "overall" else "see overall"
         lines.append(f"| {policy} | " + " | ".join(_cell(values.get(key), fmt) for key, _, fmt in TRACKING_METRICS)
-                     + " |")
+                     + f" | {failures} |")
     return "\n".join(lines) + "\n"
 
 
 def per_clip_success(summary: dict, policies: list[str]) -> str:
-    """Markdown table: success rate and motion quality of every clip, one column pair per policy."""
+    """Markdown table: success rate, paper motion quality and failures of every clip, three columns per policy."""
     items = sorted(summary["aggregates"][policies[0]].get("per_item", {}))
-    head = "| clip | " + " | ".join(f"{p} success | {p} quality" for p in policies) + " |"
-    lines = [head, "|---" * (1 + 2 * len(policies)) + "|"]
+    head = "| clip | " + " | ".join(f"{p} success | {p} paper quality | {p} failures" for p in policies) + " |"
+    lines = [head, "|---" * (1 + 3 * len(policies)) + "|"]
     for item in items:
         cells = []
         for p in policies:
             values = summary["aggregates"][p]["per_item"].get(item, {})
-            cells += [_plain(values.get("success"), "{:.0%}"), _plain(values.get("motion_quality"), "{:.3f}")]
+            reasons = summary["aggregates"][p].get("failure_reasons", {}).get("per_item", {}).get(item)
+            cells += [_plain(values.get("success"), "{:.0%}"), _plain(values.get("motion_quality"), "{:.3f}"),
+                      failures_cell(reasons)]
         lines.append(f"| {item} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -80,10 +80,29 @@ def _paired(rows: pd.DataFrame, base: str, other: str) -> dict[str, Any]:
     return diffs
 
 
+def failure_counts(track: pd.DataFrame) -> dict[str, Any]:
+    """Tracking episodes by how they ended: ``episodes``, ``succeeded`` and per failure reason its count
+    and median time (s); per clip the same counts under ``per_item``."""
+    if "failure_reason" not in track:
+        return {}
+    ends = track.drop_duplicates(["policy", "episode"])
+
+    def counts(group: pd.DataFrame) -> dict[str, Any]:
+        out: dict[str, Any] = {"episodes": int(len(group)), "succeeded": int((group["failure_reason"] == "").sum())}
+        for reason, hit in group[group["failure_reason"] != ""].groupby("failure_reason"):
+            when = pd.to_numeric(hit["failure_time_s"], errors="coerce").dropna()
+            out[str(reason)] = {"count": int(len(hit)),
+                                "median_time_s": float(when.median()) if len(when) else None}
+        return out
+
+    return {**counts(ends), "per_item": {str(i): counts(g) for i, g in ends.groupby("item", sort=False)}}
+
+
 def summarise(rows: pd.DataFrame, policies: list[EvalPolicy]) -> dict[str, Any]:
     """Aggregates per policy and paired differences vs the first policy.
 
-    ``overall`` / ``by_difficulty`` / ``per_item`` (and a comparison's ``difference``) cover the
+    ``failure_reasons`` (:func:`failure_counts`), ``overall`` / ``by_difficulty`` / ``per_item`` (and a
+    comparison's ``difference``) cover the
     tracking episodes ([episodes]); every experiment, tracking included, is also aggregated under
     ``by_experiment[experiment][metric]`` (with ``by_category[category][metric]`` where the
     experiment has categories) and compared under the comparison's ``by_experiment``.
@@ -95,6 +114,7 @@ def summarise(rows: pd.DataFrame, policies: list[EvalPolicy]) -> dict[str, Any]:
         mine = rows[rows["policy"] == policy.name]
         track = mine[mine["experiment"] == "tracking"]
         out["aggregates"][policy.name] = {
+            "failure_reasons": failure_counts(track),
             "overall": _aggregates(track),
             "by_difficulty": {d: _aggregates(g) for d, g in track.groupby("difficulty")},
             "per_item": {item: _aggregates(g) for item, g in track.groupby("item", sort=False)},
@@ -137,7 +157,9 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
             overall[f"{metric}_ci"] = [agg["ci_low"], agg["ci_high"]]
         by_exp = {e: {m: a["mean"] for m, a in aggs_e.items() if m != "by_category"}
                   for e, aggs_e in aggs.get("by_experiment", {}).items() if e != "tracking"}
-        out[name] = {"overall": overall, "by_experiment": by_exp,
+        reasons = {k: v["count"] for k, v in aggs.get("failure_reasons", {}).items() if isinstance(v, dict)
+                   and "count" in v}
+        out[name] = {"overall": overall, "failure_reasons": reasons, "by_experiment": by_exp,
                      "by_difficulty": {d: means(a) for d, a in aggs["by_difficulty"].items()},
                      "per_item": {i: means(a) for i, a in aggs["per_item"].items()}}
     return out
@@ -156,7 +178,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
 
     cfg = load_suite(suite)
     if not policies:
-        raise LwbcError("give at least one --policy (a checkpoint, an .onnx export, or test:reference / test:home)")
+        raise LwbcError("give at least one --policy (a checkpoint, an .onnx export, or test:reference / test:stand / "
+                        "test:kinematic)")
     loaded = [load_eval_policy(spec) for spec in policies]
     _unique_names(loaded)
     command_list = read_commands_file(commands) if commands else None
@@ -211,4 +234,4 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     return 0
 
 
-__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "summarise", "run_eval"]
+__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "run_eval"]

@@ -126,3 +126,16 @@ def test_failures_are_written_and_old_files_still_load(tmp_path, builtin_clips, 
         back = read_metrics_csv(path).drop_duplicates("episode").set_index("clip")
         assert back.loc["turn_left", "failure_reason"] == "unknown"
         assert back.loc["stand_still", "failure_reason"] == ""
+
+
+def test_summary_counts_failure_reasons() -> None:
+    """summary.json's failure_reasons: episodes, successes, per reason the count and median time, per clip."""
+    from lwbc.eval.cli import failure_counts
+
+    rows = pd.DataFrame({"policy": "p", "episode": ["a#s0", "a#s0", "a#s1", "b#s0"], "item": ["a", "a", "a", "b"],
+                         "metric": ["success", "keypoint_error_mm", "success", "success"],
+                         "failure_reason": ["fall", "fall", "", "fall"], "failure_time_s": [1.0, 1.0, np.nan, 3.0]})
+    counts = failure_counts(rows)
+    assert counts["episodes"] == 3 and counts["succeeded"] == 1
+    assert counts["fall"] == {"count": 2, "median_time_s": 2.0}
+    assert counts["per_item"]["a"] == {"episodes": 2, "succeeded": 1, "fall": {"count": 1, "median_time_s": 1.0}}
