@@ -123,9 +123,14 @@ def cfg_to_json(cfg: TeacherTrainCfg) -> dict:
 
 
 def _learning_config(config: dict) -> dict:
-    """The configuration minus what may change on resume without changing the learning:
-    the total number of iterations (a run can be extended) and the checkpoint interval."""
-    return {k: v for k, v in config.items() if k not in ("iterations", "save_interval")}
+    """The configuration minus what may change on resume without changing the learning: the total
+    number of iterations (a run can be extended), the checkpoint interval and the thread counts
+    (the simulator gives the same trajectories for any thread count; a run moves between machines)."""
+    out = {k: v for k, v in config.items()
+           if k not in ("iterations", "save_interval", "torch_threads", "collect_torch_threads")}
+    if isinstance(out.get("task"), dict):
+        out["task"] = {k: v for k, v in out["task"].items() if k != "threads"}
+    return out
 
 
 def upgrade_config(saved: dict, defaults: dict) -> dict:
@@ -283,7 +288,9 @@ class TeacherTrainer:
         if parent_cfg["hidden_dims"] != list(self.cfg.hidden_dims):
             raise LwbcError(f"{path}: network {parent_cfg['hidden_dims']} differs from this run's "
                             f"{list(self.cfg.hidden_dims)}; a warm start keeps the network")
-        same_task = parent_cfg["task"] == cfg_to_json(self.cfg)["task"]
+        # the task state (worlds, curriculum, start-phase counts) carries over only onto the same task and clips
+        same_task = (_learning_config(parent_cfg)["task"] == _learning_config(cfg_to_json(self.cfg))["task"]
+                     and state.get("motions") == self.motions_id)
         self._restore(state, task=same_task)
         self.parents = [*json.loads(state.get("parents_json", "[]")),
                         {"checkpoint": str(path), "iteration": int(state["iteration"]), "config": parent_cfg}]
