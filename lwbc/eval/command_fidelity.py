@@ -166,8 +166,9 @@ def fidelity_table(rows: pd.DataFrame) -> pd.DataFrame | None:
 
 
 FIDELITY_NOTE = ("Command fidelity: what the robot did (travel, heading, hands, pelvis, stepping) against the "
-                 "command family's reference clips over the same time (lwbc/eval/fidelity.py); an episode passes "
-                 "when every check of its family passes. Mean [95 % bootstrap CI] over episodes.")
+                 "command family's reference clips over the same time (lwbc/eval/fidelity.py), scored by its "
+                 "worst check; an episode passes when every check of its family passes (fidelity >= 50 %). "
+                 "Mean [95 % bootstrap CI] over episodes.")
 
 
 def command_fidelity_section(rows: pd.DataFrame, render: Callable[[pd.DataFrame], str]) -> list[str]:

@@ -34,7 +34,8 @@ match, 0.5 at the pass boundary, 0 at twice the tolerance):
 ==================  ======================================================  ==========================
 check               error e                                                 tolerance tau
 ==================  ======================================================  ==========================
-upright             share of frames fallen (score 1 - e)                    0 (any fall fails)
+upright             share of frames fallen (score 1 without a fall, else    0 (any fall fails)
+                    (1 - e) / 2)
 travel_direction    angle (deg) between net travel vectors; 180 when the    45 deg (cosine >= 0.71)
                     rollout moved less than :data:`MIN_TRAVEL_M`
 travel_distance     abs(ln r), r = rollout travel along the reference       ln 2 (r in [0.5, 2])
@@ -52,10 +53,11 @@ forward_lean        abs(lean - reference's) (deg)                           max(
 
 ``travel_direction`` and ``travel_distance`` do not apply when the reference itself travels less
 than :data:`MIN_REFERENCE_TRAVEL_M` over the span (a direction is then undefined); a check that does
-not apply is left out of the score. ``command_fidelity`` is the mean score of the applicable checks
-and the command *passes* when every applicable check passes. So "walk forward" that stands still
-fails on travel and stepping, walking backward fails on direction, and "turn left" that turns right
-fails on yaw.
+not apply is left out of the score. ``command_fidelity`` is the score of the worst applicable check
+(a command is only as well followed as its least-met aspect: a turn never made scores 0 however
+still the robot stood), so it is at least 0.5 exactly when the command *passes*, i.e. when every
+applicable check passes. So "walk forward" that stands still fails on travel and stepping, walking
+backward fails on direction, and "turn left" that turns right fails on yaw.
 """
 
 from __future__ import annotations
@@ -284,8 +286,9 @@ def _log_ratio(value: float, reference: float) -> float:
 def run_check(name: str, sig: Signature, ref: Signature) -> CheckResult:
     """Check ``name`` (one of :data:`ALL_CHECKS`) of ``sig`` against ``ref`` (table in the module docstring)."""
     if name == "upright":
+        fell = sig.fallen_share > 0.0
         return CheckResult(name, sig.fallen_share, ref.fallen_share, sig.fallen_share, 0.0,
-                           1.0 - sig.fallen_share, sig.fallen_share == 0.0, True)
+                           0.5 * (1.0 - sig.fallen_share) if fell else 1.0, not fell, True)
     d, d_ref = np.array([sig.travel_fwd_m, sig.travel_left_m]), np.array([ref.travel_fwd_m, ref.travel_left_m])
     moves = ref.travel_m >= MIN_REFERENCE_TRAVEL_M
     if name == "travel_direction":
@@ -331,7 +334,7 @@ class Fidelity:
 
     reference_clip: str
     command_fidelity: float
-    """Mean score of the applicable checks, in [0, 1]."""
+    """Score of the worst applicable check, in [0, 1] (>= 0.5 exactly when the command passed)."""
     passed: bool
     """Every applicable check passed."""
     checks: tuple[CheckResult, ...]
@@ -352,7 +355,7 @@ def compare_signatures(sig: Signature, ref: Signature, checks: tuple[str, ...], 
     used = [c for c in results if c.applicable]
     if not used:
         raise LwbcError(f"no fidelity check applies among {', '.join(checks)}")
-    return Fidelity(reference_clip, float(np.mean([c.score for c in used])), all(c.passed for c in used), results)
+    return Fidelity(reference_clip, float(min(c.score for c in used)), all(c.passed for c in used), results)
 
 
 def best_match(sig: Signature, references: dict[str, Signature], checks: tuple[str, ...]) -> Fidelity:

@@ -123,7 +123,7 @@ def test_standing_still_fails_walk_forward_and_turn_left(clips: dict) -> None:
     walk = score(stand, "walk_forward", clips, 200)
     assert not walk.passed and {"travel_direction", "travel_distance", "stepping"} <= failed(walk)
     turn = score(stand, "turn_left", clips, 200)
-    assert not turn.passed and "yaw_change" in failed(turn) and turn.command_fidelity < 0.8
+    assert not turn.passed and "yaw_change" in failed(turn) and turn.command_fidelity < 0.5
 
 
 def test_walking_backward_fails_walk_forward(clips: dict) -> None:
@@ -176,7 +176,7 @@ def test_a_fall_fails_upright() -> None:
     fallen[-10:] = True
     s = F.compute_signature(dt_s=DT, fallen=fallen, **m)
     check = F.run_check("upright", s, sig(seconds=2.0))
-    assert not check.passed and check.score == pytest.approx(1 - 10 / len(fallen))
+    assert not check.passed and check.score == pytest.approx(0.5 * (1 - 10 / len(fallen)))
 
 
 def test_travel_checks_do_not_apply_to_a_reference_that_stands() -> None:
@@ -232,3 +232,13 @@ def test_builtin_clips_pass_their_own_family_and_standing_passes_no_other() -> N
         assert len(passes) <= 3, (clip.name, passes)
         if clip.name == "stand_still":
             assert passes == {"stand_still"}
+
+
+def test_fidelity_is_the_worst_check_and_half_marks_the_pass() -> None:
+    """One aspect missed entirely (no turn) gives fidelity 0 however well the rest matches; >= 0.5 iff passed."""
+    ref = sig(seconds=4.0, yaw_deg_per_s=22.5, step_hz=1.5)
+    for rollout in (sig(seconds=4.0, step_hz=1.5), sig(seconds=4.0, yaw_deg_per_s=15.0, step_hz=1.5), ref):
+        fid = F.compare_signatures(rollout, ref, F.TURNING)
+        assert fid.command_fidelity == pytest.approx(min(c.score for c in fid.checks))
+        assert (fid.command_fidelity >= 0.5) is fid.passed
+    assert F.compare_signatures(sig(seconds=4.0, step_hz=1.5), ref, F.TURNING).command_fidelity == 0.0
