@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from lwbc.errors import LwbcError
+from lwbc.train.run import MOTIONS_HELP as MOTIONS_HELP_TEXT
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -40,7 +41,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.what == "env":
         from lwbc.sim.bench import run_bench_env
 
-        return run_bench_env(envs=args.envs, seconds=args.seconds, threads=args.threads, as_json=args.json)
+        return run_bench_env(envs=args.envs or 64, seconds=args.seconds, threads=args.threads, as_json=args.json)
     if args.what == "retarget":
         from lwbc.motion.bench import run_bench_retarget
 
@@ -48,7 +49,8 @@ def _bench(args: argparse.Namespace) -> int:
     if args.what == "train":
         from lwbc.train.bench import run_bench_train
 
-        return run_bench_train(envs=args.envs, iterations=args.iterations, as_json=args.json)
+        return run_bench_train(envs=args.envs, iterations=args.iterations, as_json=args.json,
+                               preset=args.teacher_preset)
     if args.what == "policy":
         from lwbc.policies.bench import run_bench_policy
 
@@ -131,7 +133,8 @@ def _train(args: argparse.Namespace) -> int:
     return run_train_teacher(motions=args.motions, out=args.out, iterations=args.iterations, resume=args.resume,
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
-                             init_from=args.init_from, ppo_overrides=overrides)
+                             init_from=args.init_from, ppo_overrides=overrides, preset=args.preset,
+                             cpu_minutes=args.cpu_minutes)
 
 
 def _motion_build(args: argparse.Namespace) -> int:
@@ -166,8 +169,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="performance benchmarks")
     p.add_argument("what", choices=("env", "retarget", "train", "policy"), help="what to benchmark")
-    p.add_argument("--envs", type=int, default=64, help="[env, train] number of worlds")
+    p.add_argument("--envs", type=int, default=None, help="[env, train] number of worlds (env: 64; train: the "
+                   "preset's, 256 tracker / 64 paper)")
     p.add_argument("--iterations", type=int, default=5, help="[train] PPO iterations to time")
+    p.add_argument("--teacher-preset", default="tracker", choices=("paper", "tracker"),
+                   help="[train] teacher configuration to time")
     p.add_argument("--seconds", type=float, default=10.0, help="[env] seconds per measurement")
     p.add_argument("--threads", type=int, default=0, help="[env] worker threads (0: all cores)")
     p.add_argument("--no-cmu", action="store_true", help="[retarget] skip the CMU clips")
@@ -247,11 +253,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train policies")
     tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT")
     t = tsub.add_parser("teacher", help="PPO motion-tracking teacher (rsl-rl) with checkpoints and exact resume")
-    t.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
+    t.add_argument("--motions", default="builtin", help=MOTIONS_HELP_TEXT)
     t.add_argument("--out", required=True, help="run folder (TensorBoard logs, checkpoints, teacher.pt)")
+    t.add_argument("--preset", choices=("paper", "tracker"), default="paper",
+                   help="tracking MDP and PPO settings: the paper's (default) or the tracker formulation")
+    t.add_argument("--cpu-minutes", type=float, help="stop (and save) once this run has used this much CPU time "
+                   "(all threads): for A/B comparisons at equal compute")
     t.add_argument("--iterations", type=int, default=1000, help="total PPO iterations of the run")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
-    t.add_argument("--envs", type=int, default=64, help="parallel worlds")
+    t.add_argument("--envs", type=int, default=None, help="parallel worlds (default 64 paper, 256 tracker)")
     t.add_argument("--seed", type=int, default=0, help="random seed")
     t.add_argument("--save-interval", type=int, default=25, help="iterations between checkpoints")
     t.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")

@@ -6,7 +6,8 @@ Three rates on the same worlds and threads, in world control steps per second:
 - ``task_only_steps_per_s``: the task alone (simulator + reference, rewards, observations) driven
   by random actions;
 - ``env_only_steps_per_s``: the simulator alone holding the same targets.
-``ratio = train / env_only`` is the fraction of time the simulator gets (target >= 0.8).
+``ratio = train / env_only`` is the fraction of time the simulator gets. ``--teacher-preset``
+picks the teacher configuration (``tracker`` by default: 256 worlds x 8 steps, 3 x 4 updates).
 """
 
 from __future__ import annotations
@@ -21,15 +22,17 @@ import numpy as np
 from lwbc.errors import LwbcError
 
 
-def bench_train(envs: int = 64, iterations: int = 5, seed: int = 0) -> dict:
-    """Measure the three rates; returns the JSON-ready result."""
+def bench_train(envs: int | None = None, iterations: int = 5, seed: int = 0, preset: str = "tracker") -> dict:
+    """Measure the three rates for a teacher preset (its default world count unless ``envs``);
+    returns the JSON-ready result."""
     from lwbc.train.run import resolve_motions
     from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
 
-    if envs < 1 or iterations < 1:
+    if (envs is not None and envs < 1) or iterations < 1:
         raise LwbcError(f"bench train needs --envs >= 1 and --iterations >= 1, got {envs}, {iterations}")
     clips, motions_id = resolve_motions("builtin")
-    cfg = make_teacher_train_cfg(num_envs=envs, seed=seed)
+    cfg = make_teacher_train_cfg(num_envs=envs or (256 if preset == "tracker" else 64), seed=seed, preset=preset)
+    envs = cfg.task.num_envs
     with tempfile.TemporaryDirectory() as out, redirect_stdout(sys.stderr):
         trainer = TeacherTrainer(cfg, clips, out, motions_id)
         try:
@@ -60,7 +63,8 @@ def bench_train(envs: int = 64, iterations: int = 5, seed: int = 0) -> dict:
             trainer.close()
     world_steps = steps * envs
     return {
-        "envs": envs, "iterations": iterations, "steps_per_env_per_iteration": cfg.num_steps_per_env,
+        "preset": preset, "envs": envs, "iterations": iterations,
+        "steps_per_env_per_iteration": cfg.num_steps_per_env,
         "train_env_steps_per_s": round(world_steps / train_s, 1),
         "task_only_steps_per_s": round(world_steps / task_s, 1),
         "env_only_steps_per_s": round(world_steps / env_s, 1),
@@ -71,9 +75,10 @@ def bench_train(envs: int = 64, iterations: int = 5, seed: int = 0) -> dict:
     }
 
 
-def run_bench_train(envs: int = 64, iterations: int = 5, as_json: bool = False) -> int:
+def run_bench_train(envs: int | None = None, iterations: int = 5, as_json: bool = False,
+                    preset: str = "tracker") -> int:
     """Print the training-overhead benchmark."""
-    result = bench_train(envs=envs, iterations=iterations)
+    result = bench_train(envs=envs, iterations=iterations, preset=preset)
     if as_json:
         from lwbc.cli import print_json
 
