@@ -119,9 +119,14 @@ def read_result(result_dir: str | Path) -> ResultFolder:
 
 
 def format_ci(mean: float, low: float, high: float, percent: bool = False, digits: int = 3) -> str:
-    """``mean [low, high]`` (percent: values x 100 with one decimal and a % sign); "n/a" for NaN."""
-    if not np.isfinite(mean):
+    """``mean [low, high]`` (percent: values x 100 with one decimal and a % sign); "n/a" for NaN or None.
+
+    None is how ``summary.json`` stores an aggregate without values (e.g. a paired difference of a
+    metric no episode defined)."""
+    if mean is None or not np.isfinite(mean):
         return "n/a"
+    if low is None or high is None:
+        low = high = float("nan")
     if percent:
         return f"{100 * mean:.1f} % [{100 * low:.1f}, {100 * high:.1f}]"
     return f"{mean:.{digits}g} [{low:.{digits}g}, {high:.{digits}g}]"
@@ -432,20 +437,13 @@ def comparisons_section(result: ResultFolder) -> list[str]:
     return lines
 
 
-def fidelity_section(result: ResultFolder) -> list[str]:
-    """Command fidelity of the text-only experiments (table from :mod:`lwbc.eval.command_fidelity`)."""
-    from lwbc.eval.command_fidelity import command_fidelity_section
-
-    return command_fidelity_section(result.rows, markdown_table)
-
-
 def build_report(result_dir: str | Path) -> Path:
     """Write ``report.md`` and its PNG figures into the result folder; return the report's path."""
     from lwbc.analysis.tracking_tables import tracking_section
 
     result = read_result(result_dir)
     lines = header_section(result)
-    for section in (paper_tables_section, fidelity_section, comparisons_section, tracking_section, latent_section,
+    for section in (paper_tables_section, comparisons_section, tracking_section, latent_section,
                     interpolation_section, transitions_section):
         lines += section(result)
     out = result.path / "report.md"
