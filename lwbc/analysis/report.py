@@ -437,13 +437,20 @@ def comparisons_section(result: ResultFolder) -> list[str]:
     return lines
 
 
+def fidelity_section(result: ResultFolder) -> list[str]:
+    """Command fidelity of the text-only experiments (table from :mod:`lwbc.eval.command_fidelity`)."""
+    from lwbc.eval.command_fidelity import command_fidelity_section
+
+    return command_fidelity_section(result.rows, markdown_table)
+
+
 def build_report(result_dir: str | Path) -> Path:
     """Write ``report.md`` and its PNG figures into the result folder; return the report's path."""
     from lwbc.analysis.tracking_tables import tracking_section
 
     result = read_result(result_dir)
     lines = header_section(result)
-    for section in (paper_tables_section, comparisons_section, tracking_section, latent_section,
+    for section in (paper_tables_section, fidelity_section, comparisons_section, tracking_section, latent_section,
                     interpolation_section, transitions_section):
         lines += section(result)
     out = result.path / "report.md"
