@@ -199,9 +199,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_eval)
 
-    p = sub.add_parser("run", help="run a student through a timed command plan, recording an MCAP rollout")
+    p = sub.add_parser("run", help="run a student through a timed command plan, recording an MCAP rollout",
+                       description="Run a student through a timed command plan, recording an MCAP rollout. --json "
+                                   "reports per plan line the command family, the behaviour signature and "
+                                   "command_fidelity against the built-in library.")
     p.add_argument("--policy", required=True, help="student checkpoint (.pt / .onnx), or a shipped name: cvae, mlp")
-    p.add_argument("plan", help="plan file of '<text command>: <seconds>' lines, or - for stdin")
+    p.add_argument("plan", help="plan file of '<text command>: <seconds>' lines, or - for stdin; a '[family] ' "
+                                "prefix names the command family scored (default: inferred from the text)")
     p.add_argument("--out", default=None, help="output .mcap file (default: <plan name>.mcap here)")
     p.add_argument("--seed", type=int, default=0, help="random seed (randomisation, pushes)")
     p.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
