@@ -17,10 +17,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lwbc.eval import metrics as M
+
+if TYPE_CHECKING:
+    from lwbc.train.task import TrackingTask
 
 
 @dataclass(frozen=True)
@@ -51,11 +55,11 @@ class EpisodeBuffer:
         self.with_reference = with_reference
         """False for text-command episodes: their clip is only a start pose, so only falls count."""
 
-    def record(self, t: int, task: object, sim_failed: np.ndarray) -> np.ndarray:
-        """Store step ``t`` of every world of ``task`` (a TrackingTask just stepped); return (N,) failure reasons."""
-        sim = task.sim  # type: ignore[attr-defined]
-        ref = task.ref.frame(task.clip, task.time_s)  # type: ignore[attr-defined]
-        offset = task.ref_offset_w  # type: ignore[attr-defined]
+    def record(self, t: int, task: TrackingTask, sim_failed: np.ndarray) -> np.ndarray:
+        """Store step ``t`` of every world of ``task`` (just stepped); return (N,) failure reasons ('' = none)."""
+        sim = task.sim
+        ref = task.ref.frame(task.clip, task.time_s)
+        offset = task.ref_offset_w
         values = {"kp": sim.keypoint_pos_w, "kp_ref": ref.keypoint_pos_w + offset[:, None, :],
                   "q": sim.joint_pos, "q_ref": ref.joint_pos, "root": sim.sensor_base_pos_w,
                   "root_ref": ref.root_pos_w + offset, "quat": sim.base_quat_w, "quat_ref": ref.root_quat_w,

@@ -14,10 +14,15 @@ its time ``nan``).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from lwbc.errors import LwbcError
+
+if TYPE_CHECKING:
+    from lwbc.eval.episode import Failure
+    from lwbc.eval.runner import Episode
 
 CSV_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficulty", "seed", "command",
                                 "steps", "terminated", "metric", "value", "failure_reason", "failure_time_s",
@@ -32,14 +37,14 @@ UNKNOWN_REASON = "unknown"
 """Failure reason of a failed episode read from a file that did not record reasons."""
 
 
-def episode_rows(policy_name: str, episode: object, steps: int, failure: object,
+def episode_rows(policy_name: str, episode: Episode, steps: int, failure: Failure,
                  values: dict[str, float]) -> list[dict[str, object]]:
-    """The rows of one finished tracking episode (one per metric); ``failure`` an :class:`~lwbc.eval.episode.Failure`."""
+    """The rows of one finished tracking episode, one per metric."""
     e = episode
-    base = {"policy": policy_name, "episode": e.episode_id, "item": e.item, "clip": e.clip,  # type: ignore[attr-defined]
-            "difficulty": e.difficulty, "seed": e.seed, "command": e.command,  # type: ignore[attr-defined]
+    base = {"policy": policy_name, "episode": e.episode_id, "item": e.item, "clip": e.clip,
+            "difficulty": e.difficulty, "seed": e.seed, "command": e.command,
             "steps": steps, "terminated": bool(failure), "experiment": "tracking", "category": "",
-            "failure_reason": failure.reason, "failure_time_s": failure.time_s}  # type: ignore[attr-defined]
+            "failure_reason": failure.reason, "failure_time_s": failure.time_s}
     return [{**base, "metric": name, "value": float(value)} for name, value in values.items()]
 
 

@@ -223,8 +223,8 @@ class EpisodeRecorder:
         self.writers = [None] * len(self.writers)
 
 
-def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Episode], seed: int,
-              threads: int = 0, mcap_dir: Path | None = None) -> Iterator[tuple[Episode, int, Failure, dict[str, float]]]:
+def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Episode], seed: int, threads: int = 0,
+              mcap_dir: Path | None = None) -> Iterator[tuple[Episode, int, Failure, dict[str, float]]]:
     """Run one batch; yield ``(episode, steps, failure, metrics)`` as each episode ends.
 
     ``failure`` is a :class:`~lwbc.eval.episode.Failure`, falsy when the episode succeeded. With
