@@ -175,12 +175,8 @@ class BatchedSim:
             self._refresh()
 
     def teleport(self, world_ids: object, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Put worlds into exactly the (k, nq) / (k, nv) state given, with no reset draws.
-
-        Unlike :meth:`reset` nothing is randomised and the clock, the pelvis wrench, the PD
-        targets and the push schedule are kept; the sensors are recomputed at the new state (so
-        ``keypoint_pos_w`` is the forward kinematics of ``qpos``). For kinematic playback.
-        """
+        """Put worlds into exactly the given (k, nq) / (k, nv) state (kinematic playback): unlike :meth:`reset`
+        nothing is drawn and clock, wrench, targets and push schedule are kept; sensors are recomputed there."""
         ids = self._world_ids(world_ids)
         if len(ids) == 0:
             return
@@ -368,11 +364,8 @@ class BatchedSim:
         return pack_snapshot(self._evolving_arrays(), self._rngs, self.failures_total, self.num_envs)
 
     def set_state(self, arrays: dict[str, np.ndarray], meta_json: str) -> None:
-        """Restore what :meth:`get_state` returned, on a simulator built from the same config.
-
-        States saved before the push counter existed load with it at zero (their push timer is the
-        same countdown, so the schedule continues where it was).
-        """
+        """Restore what :meth:`get_state` returned, on a simulator built from the same config (states saved
+        before ``push_count`` existed load with it at zero; their push countdown continues as it was)."""
         if "push_count" not in arrays:
             arrays = {**arrays, "push_count": np.zeros(self.num_envs, dtype=np.int64)}
         self.failures_total = unpack_snapshot(arrays, meta_json, self._evolving_arrays(), self._rngs, self.num_envs)
