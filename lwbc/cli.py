@@ -261,8 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, help="run folder (TensorBoard logs, checkpoints, teacher.pt)")
     t.add_argument("--preset", choices=("paper", "tracker"), default="paper",
                    help="tracking MDP and PPO settings: the paper's (default) or the tracker formulation")
-    t.add_argument("--cpu-minutes", type=float, help="stop (and save) once this run has used this much CPU time "
-                   "(all threads): for A/B comparisons at equal compute")
+    t.add_argument("--cpu-minutes", type=float, help="stop (and save) once the run has used this much CPU time in "
+                   "total (all threads, over every resume): for A/B comparisons at equal compute")
     t.add_argument("--iterations", type=int, default=1000, help="total PPO iterations of the run")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     t.add_argument("--envs", type=int, default=None, help="parallel worlds (default 64 paper, 256 tracker)")

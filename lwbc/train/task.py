@@ -131,6 +131,12 @@ TRACKER_JOINT_OFFSET_RAD = (-0.01, 0.01)
 the offset was an unobserved bias of up to ±45 N m; ±0.01 rad at 10 Hz is about ±1 N m."""
 
 
+TRACKER_PUSH_INTERVAL_S = (1.0, 3.0)
+"""Pushes (the paper's +-1 m/s) every 1-3 s of simulated time in training, so that the policy
+meets them as often as the tracking suite (every 1-2 s) hands them out; the paper's 10-15 s
+gave almost no built-in clip (all <= 8 s) a push."""
+
+
 def task_overrides_for_contract(contract: object) -> dict[str, object]:
     """The task settings a policy's contract fixes: the robot's leg PD frequency, and for a
     teacher its observation set (from the reference layout) and per-joint residual scale.
@@ -152,7 +158,8 @@ def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, pre
     """The tracking task; ``preset`` ``paper`` (the paper's MDP) or ``tracker`` (see the module doc);
     ``randomize=False`` switches randomisation and pushes off."""
     if preset == "tracker":
-        rand = make_randomization_cfg(enabled=randomize, default_joint_pos_offset_rad=TRACKER_JOINT_OFFSET_RAD)
+        rand = make_randomization_cfg(enabled=randomize, default_joint_pos_offset_rad=TRACKER_JOINT_OFFSET_RAD,
+                                      push_interval_s=TRACKER_PUSH_INTERVAL_S)
         base: dict[str, object] = dict(
             preset="tracker", observation="tracker", leg_natural_freq_hz=10.0, action_scale_effort_fraction=0.25,
             penalty_ramp_env_steps=2e7, adaptive_sampling=True, curriculum=False,

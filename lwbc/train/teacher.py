@@ -315,8 +315,9 @@ class TeacherTrainer:
     def train(self, iterations: int, progress: bool = True, cpu_budget_s: float | None = None) -> list[dict]:
         """Run PPO iterations up to ``iterations`` in total, saving every ``save_interval``.
 
-        ``cpu_budget_s`` stops earlier, after the iteration at which this process has used that
-        much CPU time in this call (all threads), and saves: A/B runs compare at equal CPU time."""
+        ``cpu_budget_s`` stops earlier, after the iteration at which the run has used that much CPU
+        time in total (all threads, summed over resumes: ``cpu_s_total``), and saves: A/B runs
+        compare at equal CPU time."""
         runner, alg = self.runner, self.runner.alg
         alg.train_mode()
         runner.logger.init_logging_writer()
@@ -329,7 +330,7 @@ class TeacherTrainer:
         collect_threads = self.cfg.collect_torch_threads or update_threads
         track_key = "Reward/keypoint_tracking" if "keypoint_tracking" in self.task.weights else "Reward/body_pos"
         track_label = "kp" if track_key.endswith("keypoint_tracking") else "body"
-        cpu_mark = cpu_start = time.process_time()
+        cpu_mark = time.process_time()
         cpu_total = float(self.history[-1].get("cpu_s_total", 0.0)) if self.history else 0.0
         while self.iteration < iterations:
             t0 = time.time()
@@ -370,7 +371,7 @@ class TeacherTrainer:
                       f"{track_label} {row[track_key]:.3f}  reward {row.get('Train/mean_reward', float('nan')):.3f}  "
                       f"term {row.get('Episode/termination_rate', float('nan')):.2f}  "
                       f"level {row['Curriculum/level']:.1f}  ETA {eta_s / 60:6.1f} min", file=sys.stderr, flush=True)
-            over_budget = cpu_budget_s is not None and time.process_time() - cpu_start >= cpu_budget_s
+            over_budget = cpu_budget_s is not None and row["cpu_s_total"] >= cpu_budget_s
             if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations or over_budget:
                 self.save()
             if over_budget:
