@@ -129,7 +129,8 @@ def _train(args: argparse.Namespace) -> int:
 
     overrides = {name: value for name, value in (("entropy_coef", args.entropy_coef),
                                                  ("num_learning_epochs", args.learning_epochs),
-                                                 ("num_mini_batches", args.mini_batches)) if value is not None}
+                                                 ("num_mini_batches", args.mini_batches),
+                                                 ("torch_threads", args.torch_threads)) if value is not None}
     return run_train_teacher(motions=args.motions, out=args.out, iterations=args.iterations, resume=args.resume,
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
@@ -273,7 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "networks, optimiser, iteration count and history carry over; PPO settings may differ")
     t.add_argument("--entropy-coef", type=float, help="PPO entropy bonus (default 0.001)")
     t.add_argument("--learning-epochs", type=int, help="PPO epochs per iteration (default 3)")
-    t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 2)")
+    t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 2 paper, 4 tracker)")
+    t.add_argument("--torch-threads", type=int, help="threads for PPO's updates (default: every core; 1 is faster "
+                   "when other work shares the cores)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(handler=_train)
     st = tsub.add_parser("student", help="DAgger distillation of a teacher into a text-conditioned CVAE / MLP student")
