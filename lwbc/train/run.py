@@ -134,6 +134,9 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
     run from another run's training state (``trainer.warm_start``); a resumed run ignores it."""
     try:
         latest = trainer.latest_checkpoint()
+        if resume and latest is None:
+            raise LwbcError(f"--resume: {trainer.out_dir} holds no training state (no checkpoints/latest.txt); "
+                            "leave out --resume to start a new run there")
         if resume and latest is not None:
             trainer.load(latest)
             print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)

@@ -260,8 +260,12 @@ class TeacherTrainer:
             state = torch.load(path, weights_only=True)
         except Exception as error:
             raise LwbcError(f"{path}: not a readable teacher training checkpoint ({error})") from None
-        if state.get("format") != "lwbc-teacher-train" or state.get("version") != TRAIN_STATE_VERSION:
-            raise LwbcError(f"{path}: training state version {state.get('version')!r}, "
+        if not isinstance(state, dict) or state.get("format") != "lwbc-teacher-train":
+            kind = "a policy checkpoint" if isinstance(state, dict) and "lwbc_meta_json" in state else "not one"
+            raise LwbcError(f"{path}: not a teacher training state ({kind}); give a run folder or its "
+                            "checkpoints/train_*.pt written by `lwbc train teacher`")
+        if state.get("version") != TRAIN_STATE_VERSION:
+            raise LwbcError(f"{path}: teacher training state version {state.get('version')!r}, "
                             f"this lwbc reads version {TRAIN_STATE_VERSION}")
         return state
 

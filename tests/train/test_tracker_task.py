@@ -167,3 +167,19 @@ def test_students_distil_a_tracker_teacher_on_its_robot_and_observation(tiny_cli
     with pytest.raises(LwbcError, match="action scale|needs the task"):
         StudentTrainer(make_student_train_cfg("mlp", "compact", **kw), clips, teacher, make_text_encoder("hashing"),
                        tmp_path / "s2", "tiny")
+
+
+def test_resume_on_an_empty_folder_and_init_from_a_policy_checkpoint_are_refused(tiny_clips, tmp_path) -> None:
+    """--resume with nothing to resume, and --init-from a policy checkpoint, each give one clear error."""
+    from lwbc.train.run import train_with_resume
+
+    cfg = make_teacher_train_cfg(num_envs=2, num_steps_per_env=2, num_mini_batches=1)
+    trainer = TeacherTrainer(cfg, tiny_clips, tmp_path / "empty", "tiny")
+    with pytest.raises(LwbcError, match="holds no training state"):
+        train_with_resume(trainer, True, 1, tmp_path / "empty" / "teacher.pt")
+    other = TeacherTrainer(cfg, tiny_clips, tmp_path / "run", "tiny")
+    other.train(1, progress=False)
+    policy = other.export_policy(tmp_path / "teacher.pt")
+    with pytest.raises(LwbcError, match="not a teacher training state \\(a policy checkpoint\\)"):
+        other.warm_start(policy)
+    other.close()
