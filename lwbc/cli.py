@@ -226,11 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_replay)
 
     p = sub.add_parser("training-report", help="write reports/teacher or reports/students from saved runs "
-                       "and an `lwbc eval tracking` result folder")
-    p.add_argument("kind", choices=("teacher", "students"))
+                       "and an `lwbc eval tracking` result folder; `progress`: a run's curve against CPU-hours "
+                       "and the success of its evaluated snapshots")
+    p.add_argument("kind", choices=("teacher", "students", "progress"))
     p.add_argument("--run", action="append", required=True,
-                   help="run folder (teacher), or NAME=DIR per student (repeatable)")
-    p.add_argument("--eval", required=True, dest="eval_dir", help="`lwbc eval tracking` result folder")
+                   help="run folder (teacher, progress), or NAME=DIR per student (repeatable)")
+    p.add_argument("--eval", required=True, dest="eval_dir", action="append",
+                   help="`lwbc eval tracking` result folder (progress: one per evaluated snapshot, repeatable)")
     p.add_argument("--out", required=True, help="report folder (e.g. reports/teacher)")
     p.add_argument("--shipped", help="where the checkpoint ships, to name on the page")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -167,9 +167,17 @@ def runs_encoder(run: dict[str, Any]) -> str:
     return (run.get("encoder") or {}).get("id", "unknown")
 
 
-def run_training_report(kind: str, runs: list[str], eval_dir: str, out: str, shipped: str | None = None,
+def run_training_report(kind: str, runs: list[str], eval_dir: str | list[str], out: str, shipped: str | None = None,
                         as_json: bool = False) -> int:
-    """CLI entry: ``teacher --run DIR`` or ``students --run NAME=DIR ...``, with ``--eval DIR --out DIR``."""
+    """CLI entry: ``teacher --run DIR`` or ``students --run NAME=DIR ...`` with ``--eval DIR``, or
+    ``progress --run DIR --eval DIR [--eval DIR ...]`` (one folder per evaluated snapshot); ``--out DIR``."""
+    evals = [eval_dir] if isinstance(eval_dir, str) else list(eval_dir)
+    if kind != "progress":
+        if len(evals) != 1:
+            raise LwbcError(f"training-report {kind} takes exactly one --eval DIR")
+        eval_dir = evals[0]
+    else:
+        eval_dir = evals  # type: ignore[assignment]
     if kind == "teacher":
         if len(runs) != 1:
             raise LwbcError("training-report teacher takes exactly one --run DIR")
@@ -182,8 +190,14 @@ def run_training_report(kind: str, runs: list[str], eval_dir: str, out: str, shi
             name, path = entry.split("=", 1)
             named[name] = path
         page = write_students_report(named, eval_dir, out)
+    elif kind == "progress":
+        from lwbc.analysis.progress import write_progress_page
+
+        if len(runs) != 1:
+            raise LwbcError("training-report progress takes exactly one --run DIR")
+        page = write_progress_page(runs[0], eval_dir, out)
     else:
-        raise LwbcError(f"unknown report kind {kind!r}; valid: teacher, students")
+        raise LwbcError(f"unknown report kind {kind!r}; valid: teacher, students, progress")
     figures = sorted(p.name for p in page.parent.glob("*.png"))
     print(f"wrote {page}", file=sys.stderr if as_json else sys.stdout)
     if as_json:
