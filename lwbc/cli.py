@@ -2,17 +2,23 @@
 
 Heavy modules are imported inside the handlers so ``lwbc --help`` and ``lwbc info`` stay fast.
 Every ``--json`` flag prints exactly one JSON object as the last line of stdout; progress goes
-to stderr. Any :class:`~lwbc.errors.LwbcError` is printed as one line on stderr, exit status 2.
+to stderr. Any :class:`~lwbc.errors.LwbcError` and any argument error is printed as one line on
+stderr, exit status 2; an unexpected internal error prints one line naming the log file that holds
+its traceback, exit status 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
+from lwbc import __version__
 from lwbc.errors import LwbcError
 from lwbc.train.run import MOTIONS_HELP as MOTIONS_HELP_TEXT
 
@@ -61,7 +67,8 @@ def _bench(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from lwbc.policies.export import run_export
 
-    return run_export(policy=args.policy, onnx_path=args.onnx, as_json=args.json)
+    return run_export(policy=args.policy, onnx_path=args.onnx, as_json=args.json, rsl_rl_path=args.rsl_rl,
+                      mjcf_path=args.mjcf, variant_seed=args.variant_seed)
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -152,10 +159,49 @@ def _motion_info(args: argparse.Namespace) -> int:
     return run_motion_info(path=args.path, as_json=args.json)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with lwbc's error format: one ``lwbc: error: ...`` line naming the command's
+    ``--help``, exit status 2 (argparse prints the whole usage block first)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print one line and exit 2."""
+        self.exit(2, f"lwbc: error: {self.prog}: {one_line(message)} (see {self.prog} --help)\n")
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+
+
+def one_line(text: object) -> str:
+    """A message as one line: colour codes removed, line breaks and runs of spaces folded."""
+    return " ".join(_ANSI.sub("", str(text)).split())
+
+
+def crash_log_dir() -> Path:
+    """Where the full traceback of an unexpected error is written (``$LWBC_LOG_DIR`` or ~/.cache/lwbc/logs)."""
+    return Path(os.environ.get("LWBC_LOG_DIR", Path.home() / ".cache" / "lwbc" / "logs"))
+
+
+def report_internal_error(error: BaseException) -> Path | None:
+    """Write the traceback of an unexpected error to a log file; returns its path (None if unwritable)."""
+    import time
+    import traceback
+
+    try:
+        folder = crash_log_dir()
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"crash-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+        path.write_text(f"lwbc {__version__} {' '.join(sys.argv)}\n" + "".join(
+            traceback.format_exception(type(error), error, error.__traceback__)))
+        return path
+    except OSError:
+        return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (exposed for tests and documentation)."""
-    parser = argparse.ArgumentParser(prog="lwbc", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser = OneLineParser(prog="lwbc", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"lwbc {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
 
     p = sub.add_parser("info", help="print the G1 model summary")
     p.add_argument("--dof", type=int, default=27, choices=(27, 29), help="27 (paper) or 29 actuated joints")
@@ -183,9 +229,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_bench)
 
-    p = sub.add_parser("export", help="export a policy checkpoint to ONNX and check it against torch")
-    p.add_argument("--policy", required=True, help="checkpoint file, or a shipped name: teacher, cvae, mlp")
-    p.add_argument("--onnx", required=True, help="output .onnx file")
+    p = sub.add_parser("export", help="export a policy to deployable ONNX (checked against torch) or rsl-rl's "
+                       "checkpoint layout; write the sim2sim variant G1 as MJCF")
+    p.add_argument("--policy", default=None, help="checkpoint file, or a shipped name: teacher, cvae, mlp")
+    p.add_argument("--onnx", default=None, help="output .onnx file (deployment metadata included)")
+    p.add_argument("--rsl-rl", default=None, help="[teacher] output .pt that rsl-rl's OnPolicyRunner.load reads")
+    p.add_argument("--mjcf", default=None, help="output .xml: the variant G1 (other masses, friction, collision "
+                   "geometry, joint order) for `lwbc eval --mjcf`")
+    p.add_argument("--variant-seed", type=int, default=0, help="[--mjcf] seed of the variant's perturbations")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_export)
 
@@ -258,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_tsne)
 
     p = sub.add_parser("train", help="train policies")
-    tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT")
+    tsub = p.add_subparsers(dest="train_command", required=True, metavar="WHAT", parser_class=OneLineParser)
     t = tsub.add_parser("teacher", help="PPO motion-tracking teacher (rsl-rl) with checkpoints and exact resume")
     t.add_argument("--motions", default="builtin", help=MOTIONS_HELP_TEXT)
     t.add_argument("--out", required=True, help="run folder (TensorBoard logs, checkpoints, teacher.pt)")
@@ -299,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.set_defaults(handler=_train_student)
 
     p = sub.add_parser("motion", help="build and inspect motion libraries")
-    msub = p.add_subparsers(dest="motion_command", required=True, metavar="ACTION")
+    msub = p.add_subparsers(dest="motion_command", required=True, metavar="ACTION", parser_class=OneLineParser)
     b = msub.add_parser("build", help="retarget human motion to the G1 and write a motion library")
     b.add_argument("--source", required=True, choices=("builtin", "bvh", "humanml3d"), help="where the motion comes from")
     b.add_argument("path", nargs="?", default=None, help="folder of the bvh / humanml3d source")
@@ -325,11 +376,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args) or 0)
     except LwbcError as error:
-        print(f"lwbc: error: {error}", file=sys.stderr)
+        print(f"lwbc: error: {one_line(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("lwbc: interrupted", file=sys.stderr)
         return 130
+    except Exception as error:  # a bug, not bad input: one line here, the traceback in a log file
+        log = report_internal_error(error)
+        where = f"full traceback in {log}" if log else "the traceback could not be written"
+        print(f"lwbc: internal error: {type(error).__name__}: {one_line(error)[:300]} ({where}; "
+              "please report it)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
