@@ -54,17 +54,27 @@ def run_run(policy: str, plan: str, out: str | None = None, seed: int = 0, no_ra
     from lwbc.eval.rollout import run_plan
     from lwbc.policies.checkpoint import load_policy, resolve_checkpoint
 
+    from lwbc.outputs import check_output_file
+
     if seed < 0:
         raise LwbcError(f"--seed must be >= 0, got {seed}")
+    from lwbc.robot.g1 import make_g1_cfg
+
+    control_hz = make_g1_cfg().control_hz  # checked before loading anything: the text is re-read every stride steps
+    stride = control_hz / text_rate_hz if text_rate_hz > 0 else 0.0
+    if not (stride >= 1 and abs(stride - round(stride)) < 1e-6):
+        raise LwbcError(f"--text-rate must divide the {control_hz:g} Hz control rate (e.g. 10, 25, 50), "
+                        f"got {text_rate_hz!r}")
+    checkpoint = resolve_checkpoint(policy)
+    out_path = check_output_file(out if out is not None else default_rollout_path(plan), "--out",
+                                 (".mcap",), inputs=[plan, checkpoint])
     parsed = read_plan(plan, stdin=stdin)
     import torch
 
     # One world at batch 1: more torch threads only contend for the cores (measured ~10x slower
     # per step on a busy 2-core machine with the default thread count).
     torch.set_num_threads(1)
-    checkpoint = resolve_checkpoint(policy)
     loaded = load_policy(checkpoint)
-    out_path = Path(out) if out is not None else default_rollout_path(plan)
     print(f"running {len(parsed.commands)} command(s), {parsed.duration_s:.2f} s, with {loaded.kind} "
           f"{checkpoint} (seed {seed}, randomisation {'off' if no_randomization else 'on'})", file=sys.stderr)
     result = run_plan(loaded, parsed, out_path, seed=seed, randomize=not no_randomization,

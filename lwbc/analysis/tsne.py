@@ -240,7 +240,9 @@ def find_latents(source: str | Path, policy: str | None = None) -> Path:
 def run_tsne(policy: str, suite: str | None, out_png: str | Path, motions: str = "builtin") -> dict[str, Any]:
     """t-SNE figure of a CVAE's latents (from a result folder / ``latents.npz``, or collected now)."""
     from lwbc.analysis.plots import plot_tsne
+    from lwbc.outputs import check_output_file
 
+    out_png = check_output_file(out_png, "--out", (".png",), inputs=[policy, suite])
     source = Path(policy)
     if source.is_dir() or source.suffix == ".npz":
         latents_path = find_latents(source)

@@ -165,10 +165,29 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def robot_identity(mjcf: str | None) -> dict[str, Any]:
+    """The robot model a run evaluates on: the built-in G1, or an external MJCF (loaded and checked
+    now, so a joint mismatch fails before any episode) named by path, model name and SHA-256."""
+    from lwbc.robot.g1 import build_g1_model, make_g1_cfg
+
+    if not mjcf:
+        return {"model": build_g1_model(make_g1_cfg(visuals=False)).names.split(b"\0", 1)[0].decode(),
+                "mjcf": None, "sha256": None}
+    from lwbc.robot.external import mjcf_sha256
+
+    path = Path(mjcf).resolve()
+    model = build_g1_model(make_g1_cfg(mjcf=str(path)))
+    return {"model": model.names.split(b"\0", 1)[0].decode(), "mjcf": str(path), "sha256": mjcf_sha256(path),
+            "physics_hz": round(1.0 / float(model.opt.timestep), 6), "total_mass_kg": round(float(model.body_mass.sum()), 4)}
+
+
 def run_eval(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
              motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0,
-             finish: Callable[[Path], dict[str, Any]] | None = None) -> int:
+             finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None) -> int:
     """Run ``suite`` for every ``--policy``, write the result folder, print the summary; exit status.
+
+    ``mjcf`` evaluates every policy on that external G1 model instead of the built-in one (sim2sim,
+    :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
 
     ``finish`` runs on the written folder before the summary is printed (the command line builds
     ``report.md`` with it, a later stage than this one); what it returns joins the printed result."""
@@ -180,8 +199,11 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     if not policies:
         raise LwbcError("give at least one --policy (a checkpoint, an .onnx export, or test:reference / test:stand / "
                         "test:kinematic)")
+    robot = robot_identity(mjcf)
     loaded = [load_eval_policy(spec) for spec in policies]
     _unique_names(loaded)
+    for policy in loaded:
+        policy.robot_mjcf = robot["mjcf"] or ""
     command_list = read_commands_file(commands) if commands else None
     command_table = None
     if commands and cfg.generalization is not None:
@@ -190,9 +212,14 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
         command_table = parse_command_table(Path(commands).read_text(encoding="utf-8"), commands)
     # a [generalization] table takes the file; clip episodes take no commands
     episode_commands = command_list if cfg.episodes.source == "commands" or command_table is None else None
+    from lwbc.outputs import check_output_dir
+
+    out_dir = check_output_dir(Path(out) if out else Path("eval") / cfg.name, "--out",
+                               inputs=[suite, commands, *policies, *motions.split(",")])
     clips, motions_id = resolve_motions(motions)
-    out_dir = Path(out) if out else Path("eval") / cfg.name
     identity = _run_identity(cfg, loaded, motions_id, command_list)
+    if robot["mjcf"]:
+        identity["robot_sha256"] = robot["sha256"]  # a resume must stay on the same model
     run_file = out_dir / "run.json"
     if (out_dir / "metrics.csv").exists() and not resume:
         raise LwbcError(f"{out_dir} already holds results; pass --resume to finish them or choose another --out")
@@ -213,7 +240,7 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
                          "config": asdict(cfg)},
                "policies": [{"name": p.name, "kind": p.kind, "source": p.source, "sha256": p.sha256,
                              "text_encoder": p.text_encoder} for p in loaded],
-               "motions": motions_id,
+               "motions": motions_id, "robot": robot,
                "seeds": {"seeds": cfg.episodes.seeds, "base_seed": cfg.episodes.base_seed,
                          "bootstrap_seed": BOOTSTRAP_SEED},
                "bootstrap": {"resamples": NUM_RESAMPLES, "confidence": CONFIDENCE, "unit": "episode"},
@@ -221,7 +248,7 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
                "episodes_per_policy": num_episodes,
                **summarise(rows, loaded)}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes,
+    result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes, "robot": robot,
               "policies": _headline(summary)}
     if finish is not None:
         result.update(finish(out_dir))
@@ -234,4 +261,5 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     return 0
 
 
-__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "run_eval"]
+__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "robot_identity",
+           "run_eval"]

@@ -178,9 +178,12 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
     for name, value in (ppo_overrides or {}).items():
         if value < (0 if name == "entropy_coef" else 1):
             raise LwbcError(f"{name} must be {'>= 0' if name == 'entropy_coef' else 'at least 1'}, got {value}")
-    clips, motions_id = resolve_motions(motions)
     if cpu_minutes is not None and not cpu_minutes > 0:
         raise LwbcError(f"--cpu-minutes must be positive, got {cpu_minutes}")
+    from lwbc.outputs import check_output_dir
+
+    check_output_dir(out, "--out", inputs=[init_from, *motions.split(",")])
+    clips, motions_id = resolve_motions(motions)
     if num_envs is not None and num_envs < 1:
         raise LwbcError(f"--envs must be at least 1, got {num_envs}")
     cfg = make_teacher_train_cfg(num_envs=num_envs or (256 if preset == "tracker" else 64), seed=seed,

@@ -49,6 +49,9 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
         raise LwbcError(choices_message("text encoder", encoder, TEXT_ENCODER_NAMES))
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
+    from lwbc.outputs import check_output_dir
+
+    check_output_dir(out, "--out", inputs=[teacher, *motions.split(",")])
     scale, teacher_task = teacher_task_settings(teacher)
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)
