@@ -80,7 +80,8 @@ def _eval(args: argparse.Namespace) -> int:
         return {"report": str(build_report(out_dir))}
 
     return run_eval(suite=args.suite, policies=args.policy, out=args.out, commands=args.commands,
-                    motions=args.motions, resume=args.resume, as_json=args.json, finish=write_report)
+                    motions=args.motions, resume=args.resume, as_json=args.json, finish=write_report,
+                    mjcf=args.mjcf)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -248,6 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="result folder (default: eval/<suite name>)")
     p.add_argument("--commands", default=None, help="text commands file (one per line) for a commands suite")
     p.add_argument("--resume", action="store_true", help="keep the finished episodes in --out and run the rest")
+    p.add_argument("--mjcf", default=None, help="evaluate on this external G1 MJCF (sim2sim; joints matched by name, "
+                   "e.g. the variant from `lwbc export --mjcf`)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_eval)
 

@@ -54,17 +54,21 @@ class EvalPolicy:
         """SHA-256 of the file's bytes (None for test policies)."""
         self.text_encoder = text_encoder
         """Id of the text encoder a student uses (None otherwise)."""
+        self.robot_mjcf = ""
+        """External G1 MJCF the policy is evaluated on ('' for the built-in model; ``lwbc eval --mjcf``)."""
 
     @property
     def task_overrides(self) -> dict[str, object]:
         """Task settings this policy needs (robot PD gains, teacher observation set; see
-        :func:`lwbc.train.task.task_overrides_for_contract`); none for test policies."""
+        :func:`lwbc.train.task.task_overrides_for_contract`; none for test policies) and the
+        external robot model when one is set (:attr:`robot_mjcf`)."""
+        robot = {"robot_mjcf": self.robot_mjcf} if self.robot_mjcf else {}
         contract = getattr(getattr(self, "policy", None), "contract", None)
         if contract is None:
-            return {}
+            return robot
         from lwbc.train.task import task_overrides_for_contract
 
-        return task_overrides_for_contract(contract)
+        return {**task_overrides_for_contract(contract), **robot}
 
     def start(self, task: TrackingTask, commands: list[str]) -> None:
         """Forget all per-world state before a new batch of episodes (one command per world)."""

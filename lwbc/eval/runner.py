@@ -48,6 +48,7 @@ from lwbc.eval.drive import ExplicitResetTask
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy
+from lwbc.eval.provenance import file_sha256
 from lwbc.eval.results import CSV_COLUMNS, LEGACY_CSV_COLUMNS, episode_rows, read_done, read_metrics_csv
 from lwbc.eval.suite import SuiteCfg
 from lwbc.robot.g1 import make_g1_cfg
@@ -176,7 +177,8 @@ class EpisodeRecorder:
                                      text_encoder=policy.text_encoder or "",
                                      randomization=suite.perturbations.randomization,
                                      pushes=suite.perturbations.pushes, suite_path=suite.source_path,
-                                     policy=policy.name, sim_seed=sim_seed)
+                                     policy=policy.name, sim_seed=sim_seed, robot_mjcf=policy.robot_mjcf,
+                                     robot_mjcf_sha256=file_sha256(policy.robot_mjcf) if policy.robot_mjcf else "")
         # the policy's hash was taken once at load time; rehashing per episode would reread the file
         head.update(checkpoint="" if policy.sha256 is None else policy.source, checkpoint_sha256=policy.sha256 or "")
         self.dt_s = task.dt_s

@@ -11,7 +11,10 @@ all float32 with a dynamic batch axis:
   ``joint_pos_target`` (B, 27), and for the CVAE also ``latent`` (B, 128) (mu)
 
 The checkpoint metadata (contract, arch, text encoder) is stored as JSON under the
-``lwbc_meta`` key of the ONNX ``metadata_props``, so the file alone is a complete policy.
+``lwbc_meta`` key of the ONNX ``metadata_props``, so the file alone is a complete policy; the
+deployment keys beside it (joint names in action order, stiffness, damping, default pose, action
+scale, control period, observation names and layouts, text encoder) are listed in
+:mod:`lwbc.policies.deploy`, whose driver runs a file with onnxruntime and numpy alone.
 """
 
 from __future__ import annotations
@@ -139,8 +142,9 @@ def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.
     """Write ``module`` as ONNX with ``meta`` attached; raise unless onnxruntime matches torch within 1e-5."""
     import onnx
 
-    path = Path(onnx_path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from lwbc.policies.deploy import deployment_metadata
+
+    path = writable_path(onnx_path, "ONNX file")
     graph = (_ResidualTeacherGraph if _residual(meta) else _GRAPHS[meta["kind"]])(module, meta).eval()
     inputs, outputs = io_names(meta)
     sample = example_inputs(meta, batch, seed)
@@ -158,8 +162,9 @@ def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.
             raise LwbcError(f"{path}: ONNX export failed: {str(err).splitlines()[0][:300]}") from err
     model = onnx.load(str(path))
     meta_json = json.dumps({k: v for k, v in meta.items() if k != "source"}, sort_keys=True)
-    for key, value in ((META_PROP, meta_json), ("lwbc_kind", str(meta["kind"])),
-                       ("lwbc_format_version", str(meta["format_version"]))):
+    props = {META_PROP: meta_json, "lwbc_kind": str(meta["kind"]), "lwbc_format_version": str(meta["format_version"]),
+             **deployment_metadata(meta, inputs)}
+    for key, value in props.items():
         model.metadata_props.add(key=key, value=value)
     onnx.save(model, str(path))
 
@@ -172,7 +177,24 @@ def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.
         raise LwbcError(f"{path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOL:g}) on random inputs; "
                         "the export is not trustworthy")
     return {"onnx": str(path), "kind": meta["kind"], "opset": OPSET, "inputs": inputs, "outputs": outputs,
-            "max_abs_diff": diff, "size_bytes": path.stat().st_size}
+            "max_abs_diff": diff, "size_bytes": path.stat().st_size, "metadata_keys": sorted(props)}
+
+
+def writable_path(path: str | os.PathLike[str], what: str) -> Path:
+    """``path`` once its folder exists and a file can be created there; else one clear error."""
+    out = Path(path)
+    if out.is_dir():
+        raise LwbcError(f"{out}: is a folder; give the {what}'s file name")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        existed = out.exists()
+        with open(out, "ab"):
+            pass
+        if not existed:
+            out.unlink()
+    except OSError as err:
+        raise LwbcError(f"{out}: cannot write the {what} here ({err.strerror or err})") from err
+    return out
 
 
 def read_onnx_meta(onnx_path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -234,13 +256,51 @@ def load_onnx_policy(onnx_path: str | os.PathLike[str], encoder: TextEncoder | N
     return OnnxStudentPolicy(onnx_path, encoder, threads)
 
 
-def run_export(policy: str, onnx_path: str, as_json: bool = False) -> int:
-    """``lwbc export --policy CKPT --onnx OUT``: export, check parity, report the max abs difference."""
-    meta, state = read_checkpoint(policy)
-    result = export_onnx(build_module(meta, state), meta, onnx_path)
-    result["policy"] = meta["source"]
-    print(f"exported {meta['kind']} {meta['source']} -> {result['onnx']} (opset {OPSET}); onnxruntime vs torch "
-          f"max abs diff {result['max_abs_diff']:.2e}", file=sys.stderr)
+def _describe(result: Mapping[str, Any]) -> str:
+    """What an ONNX export wrote, for the terminal."""
+    from lwbc.policies.deploy import read_deployment
+
+    dep = read_deployment(result["onnx"])
+    kp, kd = np.asarray(dep["joint_stiffness"]), np.asarray(dep["joint_damping"])
+    lines = [f"  inputs  {', '.join(result['inputs'])}; outputs {', '.join(result['outputs'])}",
+             f"  joints  {len(dep['joint_names'])} in action order ({dep['joint_names'][0]} .. {dep['joint_names'][-1]})",
+             f"  gains   kp {kp.min():.1f}..{kp.max():.1f} N m/rad, kd {kd.min():.2f}..{kd.max():.2f} N m s/rad "
+             f"(legs at {dep['leg_natural_freq_hz']:g} Hz)",
+             f"  control period {dep['control_period_s']:g} s; action offset {dep['action_offset']}",
+             f"  text    {dep['text_embedding']}",
+             f"  metadata keys: {', '.join(result['metadata_keys'])}"]
+    return "\n".join(lines)
+
+
+def run_export(policy: str, onnx_path: str | None = None, as_json: bool = False, rsl_rl_path: str | None = None,
+               mjcf_path: str | None = None, variant_seed: int = 0) -> int:
+    """``lwbc export``: ONNX (``--onnx``, parity-checked), an rsl-rl checkpoint (``--rsl-rl``) and/or the
+    G1 as MJCF (``--mjcf``: the sim2sim variant); prints what each file holds."""
+    if not (onnx_path or rsl_rl_path or mjcf_path):
+        raise LwbcError("nothing to export: give --onnx OUT.onnx, --rsl-rl OUT.pt and/or --mjcf OUT.xml")
+    result: dict[str, Any] = {}
+    if mjcf_path:
+        from lwbc.robot.external import write_variant_mjcf
+
+        result["mjcf"] = write_variant_mjcf(writable_path(mjcf_path, "MJCF file"), seed=variant_seed)
+        print(f"wrote the sim2sim variant G1 -> {mjcf_path} ({result['mjcf']['changes']})", file=sys.stderr)
+    if onnx_path or rsl_rl_path:
+        if not policy:
+            raise LwbcError("--onnx and --rsl-rl need --policy CKPT")
+        meta, state = read_checkpoint(policy)
+        result["policy"] = meta["source"]
+        if onnx_path:
+            onnx_result = export_onnx(build_module(meta, state), meta, onnx_path)
+            print(f"exported {meta['kind']} {meta['source']} -> {onnx_result['onnx']} (opset {OPSET}); onnxruntime "
+                  f"vs torch max abs diff {onnx_result['max_abs_diff']:.2e}\n{_describe(onnx_result)}", file=sys.stderr)
+            result.update(onnx_result)
+        if rsl_rl_path:
+            from lwbc.policies.rsl_rl_export import export_rsl_rl
+
+            rsl = export_rsl_rl(meta, state, writable_path(rsl_rl_path, "rsl-rl checkpoint"))
+            print(f"exported {meta['source']} -> {rsl['rsl_rl']} in rsl-rl's OnPolicyRunner layout "
+                  f"(keys {', '.join(rsl['keys'])}; {rsl['note']})", file=sys.stderr)
+            result["rsl_rl"] = rsl
     if as_json:
         from lwbc.cli import print_json
 

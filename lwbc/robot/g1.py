@@ -61,6 +61,9 @@ class G1Cfg:
     """Constraint solver iterations per step (Newton converges in a few on this model)."""
     visuals: bool = True
     """Add the visual capsules and boxes that make a render look like a humanoid."""
+    mjcf: str = ""
+    """An external G1 MJCF to simulate instead of the parameter table's model (sim2sim; its own
+    masses, geometry and timestep, this configuration's PD gains: :mod:`lwbc.robot.external`)."""
 
     def __post_init__(self) -> None:
         if self.num_dof not in (27, 29):
@@ -215,7 +218,12 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
 
 def build_g1_model(cfg: G1Cfg | None = None) -> mujoco.MjModel:
     """Compile the G1 model. Bodies left without a joint (the locked waist links) are fused
-    into their parent, so the 27-DoF model has 28 links: the pelvis and one per joint."""
+    into their parent, so the 27-DoF model has 28 links: the pelvis and one per joint. With
+    ``cfg.mjcf`` the external model is loaded and adapted instead (:mod:`lwbc.robot.external`)."""
+    if cfg is not None and cfg.mjcf:
+        from lwbc.robot.external import build_external_g1_model  # local: external builds on this module
+
+        return build_external_g1_model(cfg)
     spec = build_g1_spec(cfg)
     spec.compiler.fusestatic = True
     return spec.compile()

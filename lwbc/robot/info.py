@@ -49,7 +49,8 @@ def model_summary(model: mujoco.MjModel, cfg: G1Cfg) -> dict:
         "standing_height_m": round(standing_height_m(model), 4) if model.nkey else None,
         "physics_hz": round(1.0 / float(model.opt.timestep), 6),
         "control_hz": cfg.control_hz,
-        "substeps": cfg.substeps,
+        # from the model's own timestep: a 500 Hz external model takes 10 physics steps per control step
+        "substeps": max(1, int(round(1.0 / (cfg.control_hz * float(model.opt.timestep))))),
         "timestep_s": float(model.opt.timestep),
     }
 

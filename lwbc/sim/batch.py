@@ -49,8 +49,9 @@ class BatchedSim:
         self.cfg = cfg
         self.num_envs = n = cfg.num_envs
         self.base_model = base = build_g1_model(cfg.g1)
-        self.substeps = cfg.g1.substeps
         self.physics_dt_s = float(base.opt.timestep)
+        # from the model's own timestep: an external model (sim2sim) may run its physics at another rate
+        self.substeps = max(1, int(round(1.0 / (cfg.g1.control_hz * self.physics_dt_s))))
         self.dt_s = self.physics_dt_s * self.substeps
         self.num_actions = base.nu
         self._nq, self._nv = base.nq, base.nv

@@ -108,6 +108,8 @@ class TaskCfg:
     action_scale_per_joint: tuple[float, ...] = ()
     """When given (27 values), the residual scale of each joint; overrides the two fields above
     (evaluation and distillation take it from the teacher checkpoint's contract)."""
+    robot_mjcf: str = ""
+    """An external G1 MJCF to simulate instead of the built-in model (sim2sim evaluation, ``lwbc eval --mjcf``)."""
 
     def __post_init__(self) -> None:
         if self.preset not in TM.PRESETS:
@@ -192,7 +194,7 @@ class TrackingTask:
         self.ref = ReferenceMotions(clips)
         self.sim = BatchedSim(make_sim_cfg(cfg.num_envs, seed=cfg.seed, threads=cfg.threads,
                                            randomization=cfg.randomization,
-                                           leg_natural_freq_hz=cfg.leg_natural_freq_hz))
+                                           leg_natural_freq_hz=cfg.leg_natural_freq_hz, mjcf=cfg.robot_mjcf))
         if self.sim.num_actions != len(JOINT_NAMES_27):
             raise LwbcError("the tracking task needs the 27-DoF G1")
         self.num_envs = n = cfg.num_envs
