@@ -6,7 +6,8 @@ sees these vectors, so an encoder is identified by ``id`` (model and weights) an
 are stored in each student checkpoint and :func:`check_encoder_matches` refuses a mismatch.
 
 Commands change rarely compared with the 50 Hz control loop, so encoders memoise: identical
-strings are encoded once and later calls are served from an LRU cache (``cache_info()``).
+strings are encoded once and later calls are served from an LRU cache (``cache_info()``). Each
+text is encoded on its own, so its embedding never depends on which texts share the call.
 
 Encoders:
 
@@ -89,7 +90,11 @@ class TextEncoder(ABC):
                 todo.setdefault(text, []).append(i)
         if todo:
             unique = list(todo)
-            emb = np.asarray(self._encode_batch(unique), dtype=np.float32)
+            # one text per forward pass: a batched transformer pads to the longest text, which moves
+            # embeddings by ~1e-7 with the batch's other texts, and rollouts amplify that; this way
+            # a text's embedding is the same whatever it is encoded with (interrupted-and-resumed
+            # evaluations are byte-identical to uninterrupted ones)
+            emb = np.concatenate([np.asarray(self._encode_batch([text]), dtype=np.float32) for text in unique])
             if emb.shape != (len(unique), self.dim):
                 raise LwbcError(f"{self.id}: encoder returned shape {emb.shape}, expected {(len(unique), self.dim)}")
             for text, row in zip(unique, emb):
