@@ -74,6 +74,9 @@ class Plan:
     def __post_init__(self) -> None:
         if not self.commands:
             raise LwbcError(f"{self.source}: the plan has no commands; expected lines like {PLAN_FORMAT}")
+        from lwbc import limits as LIM
+
+        LIM.check_limit(f"{self.source}: total duration (s)", self.duration_s, LIM.MAX_PLAN_S)
 
     @property
     def duration_s(self) -> float:
@@ -141,6 +144,10 @@ def parse_plan_line(line: str, number: int, source: str = "<plan>") -> PlanComma
         raise LwbcError(f"{where}: empty command text before ':'; expected {PLAN_FORMAT}")
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise LwbcError(f"{where}: duration must be positive, got {duration_s:g} s")
+    from lwbc import limits as LIM
+
+    LIM.check_limit(f"{where}: duration (s)", duration_s, LIM.MAX_PLAN_S)
+    LIM.check_limit(f"{where}: command length (characters)", len(text), LIM.MAX_TEXT_CHARS)
     return PlanCommand(text=text, duration_s=duration_s, line=number, family=family.group(1) if family else "")
 
 

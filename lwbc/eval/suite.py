@@ -253,6 +253,7 @@ class SuiteCfg:
             if bad:
                 raise LwbcError(f"{where}: metric(s) {', '.join(bad)} need a reference clip; a 'commands' "
                                 f"suite can compute: {', '.join(m for m in METRIC_NAMES if m not in REFERENCE_METRICS)}")
+        self._check_limits(where)
         if min(pert.randomization_scale, pert.push_scale) < 0:
             raise LwbcError(f"{where}: [perturbations] randomization_scale and push_scale must be >= 0")
         low, high = pert.push_interval_s
@@ -260,6 +261,25 @@ class SuiteCfg:
             raise LwbcError(f"{where}: [perturbations] push_interval_s must be [low, high] with 0 < low <= high, "
                             f"got {list(pert.push_interval_s)}")
         self._check_experiments(where)
+
+    def _check_limits(self, where: str) -> None:
+        """Counts and durations within :mod:`lwbc.limits` (checked before any episode runs)."""
+        from lwbc import limits as LIM
+
+        ep = self.episodes
+        LIM.check_limit(f"{where}: [episodes] seeds", ep.seeds, LIM.MAX_SEEDS)
+        LIM.check_limit(f"{where}: [episodes] max_worlds", ep.max_worlds, LIM.MAX_WORLDS)
+        LIM.check_limit(f"{where}: [episodes] length_s", ep.length_s, LIM.MAX_EPISODE_S)
+        items = len(ep.clips or ()) or len(ep.commands or ()) or 1
+        LIM.check_limit(f"{where}: episodes planned ([episodes] items x seeds)", items * ep.seeds, LIM.MAX_EPISODES)
+        for table in EXPERIMENT_TABLES:
+            section = getattr(self, table)
+            if section is None:
+                continue
+            LIM.check_limit(f"{where}: [{table}] seeds", section.seeds, LIM.MAX_SEEDS)
+            for key in ("length_s", "hold_s", "window_s", "standing_s"):
+                if hasattr(section, key):
+                    LIM.check_limit(f"{where}: [{table}] {key}", getattr(section, key), LIM.MAX_EPISODE_S)
 
     def _check_experiments(self, where: str) -> None:
         for table in EXPERIMENT_TABLES:
