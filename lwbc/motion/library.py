@@ -186,26 +186,40 @@ def load_motion_library(path: str | Path) -> MotionLibrary:
         raise LwbcError(f"{path}: no such motion library file")
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, zipfile.BadZipFile):
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
         raise LwbcError(f"{path}: not an lwbc motion library (not a numpy .npz archive)") from None
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise LwbcError(f"{path}: not an lwbc motion library (a single array, not an .npz archive)")
     with data:
-        header = _read_header(data, path)
-        missing = [k for k in FRAME_ARRAYS if k not in data.files]
-        if missing:
-            raise LwbcError(f"{path}: motion library is missing arrays: {', '.join(missing)}")
         try:
-            arrays = {k: data[k] for k in FRAME_ARRAYS}
-            robot = header["robot"]
-            clips = tuple(
-                MotionClip(name=m["name"], captions=tuple(m["captions"]), difficulty=m["difficulty"],
-                           fps=float(header["fps"]), source=m["source"], stats=m["stats"],
-                           **{k: a[m["start"]:m["start"] + m["num_frames"]] for k, a in arrays.items()})
-                for m in header["clips"])
-            return MotionLibrary(num_dof=int(robot["num_dof"]), joint_names=tuple(robot["joint_names"]),
-                                 keypoint_names=tuple(robot["keypoint_names"]), fps=float(header["fps"]),
-                                 clips=clips, build_config=header.get("build_config", {}),
-                                 format_version=int(header["format_version"]))
-        except (KeyError, TypeError) as error:
-            raise LwbcError(f"{path}: motion library header is malformed (missing {error})") from None
+            return _read_library(data, path)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, TypeError) as error:
+            # a damaged archive (a truncated or altered member) fails while its arrays are read
+            raise LwbcError(f"{path}: motion library is damaged or malformed ({type(error).__name__}: "
+                            f"{str(error)[:120]})") from None
+
+
+def _read_library(data: np.lib.npyio.NpzFile, path: Path) -> MotionLibrary:
+    """The library held by an open archive (header checked, arrays finite)."""
+    header = _read_header(data, path)
+    missing = [k for k in FRAME_ARRAYS if k not in data.files]
+    if missing:
+        raise LwbcError(f"{path}: motion library is missing arrays: {', '.join(missing)}")
+    try:
+        arrays = {k: data[k] for k in FRAME_ARRAYS}
+        for key, array in arrays.items():
+            if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
+                bad = int(np.sum(~np.isfinite(array)))
+                raise LwbcError(f"{path}: motion library array {key!r} holds {bad} NaN or infinite values")
+        robot = header["robot"]
+        clips = tuple(
+            MotionClip(name=m["name"], captions=tuple(m["captions"]), difficulty=m["difficulty"],
+                       fps=float(header["fps"]), source=m["source"], stats=m["stats"],
+                       **{k: a[m["start"]:m["start"] + m["num_frames"]] for k, a in arrays.items()})
+            for m in header["clips"])
+        return MotionLibrary(num_dof=int(robot["num_dof"]), joint_names=tuple(robot["joint_names"]),
+                             keypoint_names=tuple(robot["keypoint_names"]), fps=float(header["fps"]),
+                             clips=clips, build_config=header.get("build_config", {}),
+                             format_version=int(header["format_version"]))
+    except (KeyError, TypeError) as error:
+        raise LwbcError(f"{path}: motion library header is malformed (missing {error})") from None

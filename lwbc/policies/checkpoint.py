@@ -270,15 +270,12 @@ def resolve_checkpoint(path_or_name: str | os.PathLike[str]) -> Path:
 
 def read_checkpoint(path_or_name: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     """``(meta, state_dict)`` of a checkpoint file; ``meta["source"]`` is the file it came from."""
-    import pickle
-    import zipfile
-
     import torch
 
     path = resolve_checkpoint(path_or_name)
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as err:
+    except Exception as err:  # weights_only unpickling of arbitrary bytes raises many kinds (IndexError, ...)
         raise LwbcError(f"{path}: not an lwbc checkpoint (torch could not read it: "
                         f"{str(err).splitlines()[0][:200] if str(err) else type(err).__name__})") from err
     if not isinstance(blob, dict) or META_KEY not in blob or "state_dict" not in blob:
