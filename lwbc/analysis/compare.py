@@ -54,6 +54,10 @@ def compare_results(dir_a: str | Path, dir_b: str | Path) -> Comparison:
                         f"{str(suite_a.get('sha256'))[:12]} vs {suite_b.get('name')!r} sha256 "
                         f"{str(suite_b.get('sha256'))[:12]}); only runs of the same suite file pair up episode "
                         "by episode")
+    motions_a, motions_b = a.summary.get("motions"), b.summary.get("motions")
+    if motions_a != motions_b:
+        raise LwbcError(f"{a.path} and {b.path} were run on different motion libraries ({motions_a!r} vs "
+                        f"{motions_b!r}); their episodes do not pair up")
     names = [[p["name"] for p in r.policies] for r in (a, b)]
     rows = []
     for name_a, name_b in _policy_pairs(names[0], names[1], a.path, b.path):
@@ -63,6 +67,8 @@ def compare_results(dir_a: str | Path, dir_b: str | Path) -> Comparison:
             if gb.empty:
                 continue
             merged = ga[KEY + ["value"]].merge(gb[KEY + ["value"]], on=KEY, suffixes=("_a", "_b"))
+            if merged.empty:  # nothing pairs up: a row of NaN would read as a result
+                continue
             diff = paired_difference(merged["value_b"].to_numpy(), merged["value_a"].to_numpy())
             rows.append({"policy_a": name_a, "policy_b": name_b, "experiment": experiment, "metric": metric,
                          "mean_a": bootstrap_mean_ci(merged["value_a"].to_numpy()).mean,

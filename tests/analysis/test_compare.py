@@ -80,3 +80,13 @@ def test_single_policies_pair_across_names(tmp_path) -> None:
     b = write_result(tmp_path / "b", policies=("new",), artifacts=False, shift=0.02)
     row = compare_results(a, b).table.iloc[0]
     assert (row["policy_a"], row["policy_b"]) == ("old", "new")
+
+
+def test_results_on_different_motion_libraries_are_refused(tmp_path) -> None:
+    """Episodes of different libraries do not pair up (this used to exit 0 with a NaN table)."""
+    a, b = write_result(tmp_path / "a"), write_result(tmp_path / "b")
+    summary = json.loads((b / "summary.json").read_text())
+    summary["motions"] = "other-library.npz"
+    (b / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(LwbcError, match="different motion libraries"):
+        compare_results(a, b)
