@@ -50,7 +50,7 @@ try:
 except ImportError:  # zstd not installed: such chunks cannot exist in files written here
     class ZstdError(Exception):  # type: ignore[no-redef]
         """Stand-in so the reader's error handling stays the same without zstandard."""
-from lwbc.eval.mcap_log import ROLLOUT_FORMAT_VERSION  # noqa: E402
+from lwbc.eval.mcap_log import READABLE_FORMAT_VERSIONS, ROLLOUT_FORMAT_VERSION  # noqa: E402
 from lwbc.eval.rollout import summarize_steps  # noqa: E402
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg  # noqa: E402
 from lwbc.robot.joints import KEYPOINT_NAMES  # noqa: E402
@@ -83,6 +83,8 @@ class Rollout:
     """(T, L) policy latent, or None when not recorded."""
     reference_keypoints_pos_w: np.ndarray | None
     """(T, 7, 3) reference keypoints, or None when the rollout had no reference."""
+    reference_qpos: np.ndarray | None
+    """(T, nq) reference robot state (the ghost), or None when not recorded (format 1, or no reference pose)."""
     fallen: np.ndarray
     """(T,) fallen flag as logged."""
     sim_failed: np.ndarray
@@ -118,9 +120,11 @@ def _scan(path: Path) -> tuple[dict[str, dict[str, str]], dict[str, dict[int, di
         try:
             for record in StreamReader(stream, emit_chunks=False).records:
                 if isinstance(record, Channel):
-                    topics[record.id] = record.topic
+                    if record.message_encoding == "json":  # the Foxglove protobuf channels are for viewers
+                        topics[record.id] = record.topic
                 elif isinstance(record, Message):
-                    by_topic.setdefault(topics.get(record.channel_id, "?"), {})[record.log_time] = _decode(record)
+                    if record.channel_id in topics:
+                        by_topic.setdefault(topics[record.channel_id], {})[record.log_time] = _decode(record)
                 elif isinstance(record, Metadata):
                     records[record.name] = dict(record.metadata)
                 elif isinstance(record, DataEnd):
@@ -150,9 +154,10 @@ def read_rollout(path: str | os.PathLike[str]) -> Rollout:
     if head is None or "robot" not in records:
         raise LwbcError(f"{path}: no lwbc rollout metadata (not written by lwbc run / lwbc eval"
                         f"{', or cut before its header' if stopped else ''})")
-    if head.get("format_version") != str(ROLLOUT_FORMAT_VERSION):
+    if head.get("format_version") not in {str(v) for v in READABLE_FORMAT_VERSIONS}:
         raise LwbcError(f"{path}: rollout format version {head.get('format_version')!r} (written by lwbc "
-                        f"{head.get('lwbc_version', '?')}); this lwbc reads version {ROLLOUT_FORMAT_VERSION}")
+                        f"{head.get('lwbc_version', '?')}); this lwbc reads versions "
+                        f"{', '.join(map(str, READABLE_FORMAT_VERSIONS))} (current {ROLLOUT_FORMAT_VERSION})")
     stamps = sorted(set.intersection(*(set(by_topic.get(t, {})) for t in STEP_TOPICS)))
     if not stamps:
         raise LwbcError(f"{path}: no complete control step recorded"
@@ -171,6 +176,9 @@ def read_rollout(path: str | os.PathLike[str]) -> Rollout:
         starts = np.concatenate([[0.0], np.cumsum([c["duration_s"] for c in planned])[:-1]])
         commands = {i: {"text": c["text"], "start_s": float(s), "duration_s": c["duration_s"]}
                     for i, (c, s) in enumerate(zip(planned, starts))}
+    ref_state = by_topic.get("/reference/state", {})
+    reference_qpos = (np.array([ref_state[t]["qpos"] for t in stamps], np.float64)
+                      if ref_state and all(t in ref_state for t in stamps) else None)
     latent_msgs = by_topic.get("/latent", {})
     ref_msgs = by_topic.get("/reference/keypoints", {})
     latent = (np.array([latent_msgs[t]["values"] for t in stamps], np.float64)
@@ -187,15 +195,18 @@ def read_rollout(path: str | os.PathLike[str]) -> Rollout:
                    targets_rad=np.array([by_topic["/action"][t]["target_rad"] for t in stamps], np.float64),
                    command_index=np.array([int(c["index"]) for c in cmd], np.int64),
                    commands=[commands[i] for i in sorted(commands)], latent=latent,
-                   reference_keypoints_pos_w=reference, fallen=np.array([bool(s["fallen"]) for s in status]),
+                   reference_keypoints_pos_w=reference, reference_qpos=reference_qpos, fallen=np.array([bool(s["fallen"]) for s in status]),
                    sim_failed=np.array([bool(s["sim_failed"]) for s in status]), complete=complete, warning=warning)
 
 
 def build_replay_model(rollout: Rollout) -> mujoco.MjModel:
     """The G1 model the rollout was recorded with (checked against the logged joint names)."""
     num_dof = int(rollout.records["robot"]["num_dof"])
+    mjcf = rollout.records["lwbc"].get("robot_mjcf", "")
+    if mjcf and not Path(mjcf).is_file():
+        raise LwbcError(f"{rollout.path}: recorded on the external model {mjcf}, which is not there any more")
     try:
-        cfg = make_g1_cfg(num_dof)
+        cfg = make_g1_cfg(num_dof, mjcf=mjcf)
     except LwbcError as err:
         raise LwbcError(f"{rollout.path}: cannot rebuild the robot: {err}") from err
     model = build_g1_model(cfg)

@@ -1,20 +1,37 @@
-"""Rollout recording to MCAP: JSON messages with JSON schemas, Foxglove-compatible ``/tf``.
+"""Rollout recording to MCAP: lwbc's JSON channels plus Foxglove's well-known schemas.
 
 One message per channel and control step, stamped with the *simulated* time (nanoseconds since
 the rollout began), so a file opens in Foxglove with the robot moving at its real pace:
 
-=======================  ======================  ==============================================
-topic                    schema                  content
-=======================  ======================  ==============================================
-``/joint_state``         ``lwbc.JointState``     joint names, angles (rad), velocities (rad/s)
-``/base_pose``           ``foxglove.PoseInFrame``  pelvis pose in ``world``
-``/action``              ``lwbc.Action``         absolute joint PD targets (rad)
-``/command``             ``lwbc.Command``        active text command, its index and time span
-``/latent``              ``lwbc.Latent``         CVAE latent (only when the policy has one)
-``/reference/keypoints``  ``lwbc.Keypoints``     reference keypoints, world frame (when tracked)
-``/status``              ``lwbc.Status``         fallen / simulator-failure flags, base height
-``/tf``                  ``foxglove.FrameTransforms``  every link's pose relative to its parent
-=======================  ======================  ==============================================
+==========================  ===========================  =========================================
+topic                       schema (encoding)            content
+==========================  ===========================  =========================================
+``/robot/geometry``         ``foxglove.SceneUpdate``     the robot's geoms, one entity per body, each
+                            (protobuf)                   frame-locked to its ``/tf`` frame; written once
+``/tf``                     ``foxglove.FrameTransforms``  every link's pose relative to its parent
+``/joints``                 ``foxglove.JointStates``     per joint: angle, velocity, torque (effort)
+``/joints/target``          ``foxglove.JointStates``     per joint: the PD target (as ``position``)
+``/log``                    ``foxglove.Log``             the active command when it starts, plan
+                                                         events, falls and simulator failures
+``/reference/geometry``     ``foxglove.SceneUpdate``     the reference robot as a translucent ghost on
+                                                         the ``reference/<body>`` frames (written once)
+``/reference/tf``           ``foxglove.FrameTransforms``  the reference robot's link poses (when known)
+``/reference/markers``      ``foxglove.SceneUpdate``     spheres at the reference keypoints (world)
+``/joint_state``            ``lwbc.JointState``          joint names, angles (rad), velocities (rad/s)
+``/base_pose``              ``foxglove.PoseInFrame``     pelvis pose in ``world``
+``/action``                 ``lwbc.Action``              absolute joint PD targets (rad)
+``/command``                ``lwbc.Command``             active text command, its index and time span
+``/latent``                 ``lwbc.Latent``              CVAE latent (only when the policy has one)
+``/reference/keypoints``    ``lwbc.Keypoints``           reference keypoints, world frame (when tracked)
+``/reference/state``        ``lwbc.ReferenceState``      reference robot qpos (when known)
+``/status``                 ``lwbc.Status``              fallen / simulator-failure flags, base height
+==========================  ===========================  =========================================
+
+``foxglove.*`` protobuf schemas come from ``foxglove-schemas-protobuf`` (:mod:`lwbc.eval.foxglove`);
+JSON channels carry JSON schemas. In Foxglove: a 3D panel shows the robot and the ghost (topics
+``/robot/geometry``, ``/reference/*``), a plot panel reads e.g. ``/joints.joints[3].effort``, a log
+panel ``/log``. The lwbc channels are what :mod:`lwbc.analysis.replay` reads back; version 1
+files (no Foxglove scene, joint or log channels) still read.
 
 Metadata records: ``lwbc`` (format version, suite, checkpoint path and sha256, seed, policy
 kind, text encoder, package versions), ``robot`` (DoF, joint / body / keypoint names, control
@@ -39,11 +56,15 @@ from mcap.writer import CompressionType, Writer
 
 import lwbc
 from lwbc.errors import LwbcError, choices_message
+from lwbc.eval import foxglove as fx
 from lwbc.eval.provenance import file_sha256, package_versions
 from lwbc.robot.joints import KEYPOINT_NAMES
 
-ROLLOUT_FORMAT_VERSION = 1
-"""Version of the channel layout and metadata keys below; readers refuse other versions."""
+ROLLOUT_FORMAT_VERSION = 2
+"""Version of the channel layout and metadata keys above (2 added the Foxglove scene, joint and log channels)."""
+READABLE_FORMAT_VERSIONS: tuple[int, ...] = (1, 2)
+"""Versions :mod:`lwbc.analysis.replay` reads (version 1 lacks only the Foxglove-only channels)."""
+REFERENCE_FRAME_PREFIX = "reference/"
 WORLD_FRAME = "world"
 COMPRESSIONS: tuple[str, ...] = ("zstd", "lz4", "none")
 
@@ -89,6 +110,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "lwbc.Keypoints": _schema("lwbc.Keypoints", "Named 3-D points in a frame",
                               {"timestamp": _TIME, "frame_id": {"type": "string"}, "name": _STRINGS,
                                "positions": {"type": "array", "items": _VEC3}}),
+    "lwbc.ReferenceState": _schema("lwbc.ReferenceState", "The reference robot state at this step",
+                                   {"timestamp": _TIME, "qpos": _NUMBERS}),
     "lwbc.Status": _schema("lwbc.Status", "Per-step rollout flags",
                            {"timestamp": _TIME, "fallen": {"type": "boolean"},
                             "sim_failed": {"type": "boolean"}, "base_height_m": {"type": "number"}}),
@@ -96,8 +119,13 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 TOPICS: dict[str, str] = {
     "/joint_state": "lwbc.JointState", "/base_pose": "foxglove.PoseInFrame", "/action": "lwbc.Action",
     "/command": "lwbc.Command", "/latent": "lwbc.Latent", "/reference/keypoints": "lwbc.Keypoints",
-    "/status": "lwbc.Status", "/tf": "foxglove.FrameTransforms",
+    "/status": "lwbc.Status", "/tf": "foxglove.FrameTransforms", "/reference/tf": "foxglove.FrameTransforms",
+    "/reference/state": "lwbc.ReferenceState",
+    "/robot/geometry": "foxglove.SceneUpdate", "/reference/geometry": "foxglove.SceneUpdate",
+    "/reference/markers": "foxglove.SceneUpdate", "/joints": "foxglove.JointStates",
+    "/joints/target": "foxglove.JointStates", "/log": "foxglove.Log",
 }
+"""Schema of every topic; the ``foxglove.*`` ones in :data:`lwbc.eval.foxglove.PROTOBUF_CLASSES` are protobuf."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +255,12 @@ class RolloutWriter:
         self._writer.add_metadata("robot", robot)
         for name, record in (extra_records or {}).items():
             self.add_record(name, record)
+        self._model = model
+        self._last_command: int | None = None
+        self._was_fallen = False
+        self._ghost_written = False
+        self._last_time_s = 0.0
+        self._write_proto("/robot/geometry", 0, fx.robot_scene(model))
         self._writer.flush()
 
     def add_record(self, name: str, record: Mapping[str, Any]) -> None:
@@ -237,24 +271,41 @@ class RolloutWriter:
     def _channel(self, topic: str) -> int:
         if topic not in self._channel_ids:
             schema_name = TOPICS[topic]
+            proto = fx.PROTOBUF_CLASSES.get(schema_name)
             if schema_name not in self._schema_ids:
-                data = json.dumps(SCHEMAS[schema_name]).encode()
-                self._schema_ids[schema_name] = self._writer.register_schema(schema_name, "jsonschema", data)
-            self._channel_ids[topic] = self._writer.register_channel(topic, "json", self._schema_ids[schema_name])
+                if proto is not None:
+                    self._schema_ids[schema_name] = self._writer.register_schema(
+                        schema_name, "protobuf", fx.descriptor_set(proto))
+                else:
+                    data = json.dumps(SCHEMAS[schema_name]).encode()
+                    self._schema_ids[schema_name] = self._writer.register_schema(schema_name, "jsonschema", data)
+            self._channel_ids[topic] = self._writer.register_channel(topic, "protobuf" if proto else "json",
+                                                                     self._schema_ids[schema_name])
         return self._channel_ids[topic]
 
     def _write(self, topic: str, time_ns: int, message: Mapping[str, Any]) -> None:
         self._writer.add_message(self._channel(topic), log_time=time_ns, publish_time=time_ns,
                                  data=json.dumps(message, separators=(",", ":")).encode(), sequence=self._sequence)
 
+    def _write_proto(self, topic: str, time_ns: int, message: Any) -> None:
+        self._writer.add_message(self._channel(topic), log_time=time_ns, publish_time=time_ns,
+                                 data=message.SerializeToString(), sequence=self._sequence)
+
+    def log_event(self, time_s: float, text: str, level: str = "INFO") -> None:
+        """A line on the ``/log`` channel (plan events; commands and falls are logged by :meth:`log_step`)."""
+        self._write_proto("/log", int(round(time_s * 1e9)), fx.log_message(time_s, text, level))
+
     def log_step(self, time_s: float, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
                  command: Mapping[str, Any], latent: np.ndarray | None = None,
                  reference_keypoints_pos_w: np.ndarray | None = None, fallen: bool = False,
-                 sim_failed: bool = False) -> None:
+                 sim_failed: bool = False, torques_nm: np.ndarray | None = None,
+                 reference_qpos: np.ndarray | None = None) -> None:
         """Record one control step: the state at ``time_s`` and what the policy did from it.
 
         ``command`` holds ``text``, ``index``, ``start_s``, ``duration_s`` and optionally
         ``embedding_index`` (the command whose embedding the policy saw, default ``index``).
+        ``torques_nm`` are the joint torques the step applied; ``reference_qpos`` the reference
+        robot's state at ``time_s`` (drawn as the ghost).
         """
         if self._closed:
             raise LwbcError(f"{self.path}: rollout writer already closed")
@@ -287,14 +338,48 @@ class RolloutWriter:
                                     "base_height_m": float(qpos[2])})
         if self.cfg.log_tf:
             self._write("/tf", ns, {"transforms": self._transforms(stamp, qpos)})
+        self._log_foxglove(time_s, ns, qpos, qvel, np.asarray(targets_rad, np.float64), cmd, torques_nm,
+                           reference_keypoints_pos_w, reference_qpos, fallen, sim_failed)
         self._sequence += 1
         if self.cfg.flush_every_s and time_s - self._last_flush_s >= self.cfg.flush_every_s:
             self._writer.flush()
             self._last_flush_s = time_s
 
-    def _transforms(self, stamp: dict[str, int], qpos: np.ndarray) -> list[dict[str, Any]]:
+    def _log_foxglove(self, time_s: float, ns: int, qpos: np.ndarray, qvel: np.ndarray, targets: np.ndarray,
+                      cmd: Mapping[str, Any], torques_nm: np.ndarray | None, ref_kp: np.ndarray | None,
+                      ref_qpos: np.ndarray | None, fallen: bool, sim_failed: bool) -> None:
+        """The Foxglove channels of one step: joints, targets, log lines and the reference ghost."""
+        names = self.joint_names
+        torque = None if torques_nm is None else np.asarray(torques_nm, np.float64)
+        self._write_proto("/joints", ns, fx.joint_states(time_s, names, qpos[7:], qvel[6:], torque))
+        self._write_proto("/joints/target", ns, fx.joint_states(time_s, names, targets))
+        if cmd["index"] != self._last_command:
+            end = cmd["start_s"] + cmd["duration_s"]
+            self.log_event(time_s, f"command {cmd['index'] + 1}: {cmd['text'] or '(none)'!r} "
+                                   f"({cmd['start_s']:.2f}-{end:.2f} s)")
+            self._last_command = int(cmd["index"])
+        if fallen and not self._was_fallen:
+            self.log_event(time_s, f"fall: base height {qpos[2]:.2f} m", "WARNING")
+        self._was_fallen = bool(fallen)
+        if sim_failed:
+            self.log_event(time_s, "simulator failure: the world was reset", "ERROR")
+        if ref_kp is not None:
+            self._write_proto("/reference/markers", ns, fx.keypoint_scene(
+                np.asarray(ref_kp, np.float64).reshape(-1, 3), time_s, "reference_keypoints", WORLD_FRAME))
+        if ref_qpos is not None:
+            ref = np.asarray(ref_qpos, np.float64)
+            if not self._ghost_written:
+                self._write_proto("/reference/geometry", ns, fx.robot_scene(
+                    self._model, time_s, REFERENCE_FRAME_PREFIX, fx.GHOST_RGBA))
+                self._ghost_written = True
+            stamp = _stamp(time_s)
+            self._write("/reference/state", ns, {"timestamp": stamp, "qpos": ref.tolist()})
+            self._write("/reference/tf", ns, {"transforms": self._transforms(stamp, ref, REFERENCE_FRAME_PREFIX)})
+        self._last_time_s = time_s
+
+    def _transforms(self, stamp: dict[str, int], qpos: np.ndarray, prefix: str = "") -> list[dict[str, Any]]:
         trans, rot = self.links.relative(qpos)
-        names = self.links.body_names
+        names = [prefix + n for n in self.links.body_names]
         parents = [WORLD_FRAME if p == 0 else names[p] for p in self.links.parent_ids]
         return [{"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": names[c],
                  "translation": dict(zip("xyz", t)), "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]}}
@@ -306,6 +391,9 @@ class RolloutWriter:
             self._closed = True
             if summary is not None:
                 self.add_record("summary", summary)
+                if self._last_command is not None:
+                    reason = summary.get("failure_reason") or ""
+                    self.log_event(self._last_time_s, f"episode end{': ' + str(reason) if reason else ''}")
             self._writer.finish()
             self._stream.close()
         return self.path

@@ -33,6 +33,7 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, resolve_family
+from lwbc.eval.ghost import CommandGhost
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.plan import Plan
 from lwbc.eval.provenance import encoder_for
@@ -222,6 +223,7 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
         clips = reference_clips if reference_clips is not None else _default_references()
         families = plan_families(plan, clips, encoder.encode)
     joint_names = list(policy.contract.joint_names)
+    ghost = CommandGhost(families, clips) if families else None  # each line's reference clip, for viewers
     writer = None
     if out_mcap is not None:
         record = dict(metadata) if metadata is not None else make_rollout_metadata(
@@ -249,11 +251,14 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
             qpos_log[k], targets_log[k], joint_vel_log[k] = qpos, targets[0], qvel[6:]
             failed_log[k] = bool(info.failed[0])
             if writer is not None:
+                shown = ghost.at(ci, float(time_s[k]) - commands[ci]["start_s"], qpos) if ghost else None
                 writer.log_step(float(time_s[k]), qpos, qvel, targets[0],
                                 dict(commands[ci], index=ci, embedding_index=emb_index),
                                 latent=None if latent is None else latent[0],
                                 fallen=bool(is_fallen(qpos[None, :3], qpos[None, 3:7])[0]),
-                                sim_failed=failed_log[k])
+                                sim_failed=failed_log[k], torques_nm=sim.actuator_torque[0],
+                                reference_qpos=None if shown is None else shown[0],
+                                reference_keypoints_pos_w=None if shown is None else shown[1])
         fallen = is_fallen(qpos_log[:, :3], qpos_log[:, 3:7])
         summary = summarize_steps(time_s, qpos_log, targets_log, joint_vel_log, command_index, commands, dt,
                                   fallen, failed_log)

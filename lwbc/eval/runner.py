@@ -38,6 +38,7 @@ from collections.abc import Iterator
 from contextlib import closing
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -47,13 +48,16 @@ from lwbc.eval import metrics as M
 from lwbc.eval.drive import ExplicitResetTask
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
-from lwbc.eval.policies import EvalPolicy
+from lwbc.eval.policies import EvalPolicy, reference_state
 from lwbc.eval.provenance import file_sha256
 from lwbc.eval.results import CSV_COLUMNS, LEGACY_CSV_COLUMNS, episode_rows, read_done, read_metrics_csv
 from lwbc.eval.suite import SuiteCfg
 from lwbc.robot.g1 import make_g1_cfg
 from lwbc.sim.randomization import TERMS, RandomizationCfg, make_randomization_cfg
 from lwbc.train.task import TaskCfg, TrackingTask
+
+if TYPE_CHECKING:
+    from lwbc.eval.distributed import RayExecutor
 
 _TRAINING_TERMINATIONS_OFF: dict[str, float] = {
     "fall_height_m": -math.inf, "max_tilt_gravity_z": math.inf, "max_keypoint_err_m": math.inf,
@@ -100,6 +104,7 @@ def plan_episodes(suite: SuiteCfg, clips: list, dt_s: float, commands: list[str]
     ep = suite.episodes
     names = [c.name for c in clips]
     where = suite.source_path or suite.name
+    suite.check_clips(names)  # every table's clips, before the first episode (not when its experiment starts)
 
     def clip_index(name: str) -> int:
         if name not in names:
@@ -198,8 +203,10 @@ class EpisodeRecorder:
             raise
 
     def log(self, step: int, active: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
-            latent: np.ndarray | None, reference_keypoints_pos_w: np.ndarray, sim_failed: np.ndarray) -> None:
-        """Record control step ``step`` of the active worlds: the state before it and what was applied."""
+            latent: np.ndarray | None, reference_keypoints_pos_w: np.ndarray, sim_failed: np.ndarray,
+            torques_nm: np.ndarray | None = None, reference_qpos: np.ndarray | None = None) -> None:
+        """Record control step ``step`` of the active worlds: the state before it, what was applied, the
+        torques it produced and (clip episodes) the reference robot state of that instant."""
         fallen = M.is_fallen(qpos[:, :3], qpos[:, 3:7])
         for w in np.flatnonzero(active):
             writer = self.writers[w]
@@ -208,7 +215,10 @@ class EpisodeRecorder:
                                 latent=None if latent is None else latent[w],
                                 reference_keypoints_pos_w=reference_keypoints_pos_w[w] if self.with_reference else None,
                                 fallen=bool(fallen[w]),
-                                sim_failed=bool(sim_failed[w]))
+                                sim_failed=bool(sim_failed[w]),
+                                torques_nm=None if torques_nm is None else torques_nm[w],
+                                reference_qpos=reference_qpos[w] if self.with_reference and reference_qpos is not None
+                                else None)
 
     def finish(self, world: int, summary: dict[str, object]) -> None:
         """Close a finished episode's file with its summary record."""
@@ -261,11 +271,13 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
             if recorder is not None:
                 qpos, qvel = sim.qpos.copy(), sim.qvel.copy()
                 ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
+                ref_qpos = reference_state(task)[0]
             task.step_targets(policy.targets(task))  # the task's own `terminated` is deliberately not read
             policy.after_step(task)
             sim_failed = sim.failures != failures
             if recorder is not None:
-                recorder.log(t, active, qpos, qvel, sim.last_targets, policy.latent(), ref_kp_w, sim_failed)
+                recorder.log(t, active, qpos, qvel, sim.last_targets, policy.latent(), ref_kp_w, sim_failed,
+                             sim.actuator_torque, ref_qpos)
             reasons = buffer.record(t, task, sim_failed)
             steps[active] += 1
             ended = active & ((reasons != "") | (steps >= planned))
@@ -287,9 +299,22 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
         task.close()
 
 
+def episode_csv(policy_name: str, episode: Episode, steps: int, failure: Failure, values: dict[str, float]) -> str:
+    """The ``metrics.csv`` lines of one finished tracking episode, exactly as they are appended."""
+    rows = pd.DataFrame(episode_rows(policy_name, episode, steps, failure, values), columns=list(CSV_COLUMNS))
+    return rows.to_csv(header=False, index=False, na_rep="nan")
+
+
+def append_csv(csv_path: Path, text: str) -> None:
+    """Append lines made by :func:`episode_csv` (or an experiment's) to ``metrics.csv``."""
+    with csv_path.open("a", encoding="utf-8", newline="") as file:
+        file.write(text)
+
+
 def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, resume: bool,
               commands: list[str] | None = None, threads: int = 0,
-              command_table: tuple[tuple[str, str, str], ...] | None = None) -> pd.DataFrame:
+              command_table: tuple[tuple[str, str, str], ...] | None = None,
+              executor: RayExecutor | None = None) -> pd.DataFrame:
     """Run every episode for every policy; append rows to ``out_dir/metrics.csv`` as episodes end.
 
     With ``resume`` the episodes already in ``metrics.csv`` are kept and only the rest run (a
@@ -297,6 +322,10 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
     its MCAP files, when recorded, are rewritten with the same content). The suite's experiment
     tables run afterwards (:func:`lwbc.eval.experiments.run_experiments`; ``command_table``
     replaces the generalisation commands). Returns all rows.
+
+    With ``executor`` (:class:`lwbc.eval.distributed.RayExecutor`) the unfinished (policy, batch)
+    units and the experiments run on a Ray cluster instead, with the same seeds; the file ends
+    up with the same rows in the same order as a local run writes them.
     """
     from lwbc.eval.experiments import run_experiments
 
@@ -311,29 +340,30 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
     episodes = plan_episodes(suite, clips, dt_s, commands)
     groups = batches(episodes, suite.episodes.max_worlds)
     total = len(episodes) * len(policies)
+    pending = [(p, index, batch) for p, policy in enumerate(policies) for index, batch in enumerate(groups)
+               if not all((policy.name, e.episode_id) in finished for e in batch)]
     with tqdm(total=total, initial=len(finished), desc=f"eval {suite.name}", unit="episode",
               file=sys.stderr, dynamic_ncols=True) as bar:
-        for policy in policies:
-            for index, batch in enumerate(groups):
-                if all((policy.name, e.episode_id) in finished for e in batch):
-                    continue
-                seed = suite.episodes.base_seed + index
-                mcap_dir = out_dir / "mcap" / file_stem(policy.name) if suite.recording.mcap else None
-                # closing(): a Ctrl-C while a row is written still closes the batch's MCAP files at once
-                with closing(run_batch(suite, clips, policy, batch, seed, threads, mcap_dir)) as ended:
-                    for episode, steps, failure, values in ended:
-                        if (policy.name, episode.episode_id) in finished:
-                            continue
-                        rows = pd.DataFrame(episode_rows(policy.name, episode, steps, failure, values),
-                                            columns=list(CSV_COLUMNS))
-                        rows.to_csv(csv_path, mode="a", header=False, index=False, na_rep="nan")
-                        finished.add((policy.name, episode.episode_id))
-                        bar.update(1)
-    run_experiments(suite, clips, policies, out_dir, done if resume else done.iloc[0:0], CSV_COLUMNS, threads,
-                    command_table)
+        if executor is not None:
+            executor.run_suite(suite, clips, policies, out_dir, pending, finished, done, command_table, bar)
+            return read_done(csv_path, suite.metrics.names)
+        for p, index, batch in pending:
+            policy = policies[p]
+            seed = suite.episodes.base_seed + index
+            mcap_dir = out_dir / "mcap" / file_stem(policy.name) if suite.recording.mcap else None
+            # closing(): a Ctrl-C while a row is written still closes the batch's MCAP files at once
+            with closing(run_batch(suite, clips, policy, batch, seed, threads, mcap_dir)) as ended:
+                for episode, steps, failure, values in ended:
+                    if (policy.name, episode.episode_id) in finished:
+                        continue
+                    append_csv(csv_path, episode_csv(policy.name, episode, steps, failure, values))
+                    finished.add((policy.name, episode.episode_id))
+                    bar.update(1)
+    run_experiments(suite, clips, policies, out_dir, done, CSV_COLUMNS, threads, command_table)
     return read_done(csv_path, suite.metrics.names)
 
 
 __all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "read_metrics_csv", "Episode", "make_eval_task_cfg",
            "make_suite_randomization", "plan_episodes", "batches", "episode_metrics", "file_stem",
-           "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "run_suite"]
+           "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "episode_csv", "append_csv",
+           "run_suite"]

@@ -146,7 +146,7 @@ def test_other_format_version_names_both_versions(tmp_path: Path) -> None:
     meta = dict(make_rollout_metadata(suite="unit", seed=0), format_version="99")
     with RolloutWriter(tmp_path / "v99.mcap", model, meta, JOINT_NAMES_27, 0.02):
         pass
-    with pytest.raises(LwbcError, match="version '99'.*reads version 1"):
+    with pytest.raises(LwbcError, match="version '99'.*reads versions 1, 2"):
         replay.read_rollout(tmp_path / "v99.mcap")
 
 

@@ -55,24 +55,31 @@ def messages(path: Path) -> dict[str, list[tuple[int, dict]]]:
     out: dict[str, list[tuple[int, dict]]] = {}
     with open(path, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
-            out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+            if channel.message_encoding == "json":
+                out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
     return out
 
 
-def test_every_channel_is_json_with_a_jsonschema_the_messages_satisfy(recorded: SimpleNamespace) -> None:
-    """Foxglove decodes JSON channels through their JSON schema: every message must validate."""
+def test_every_json_channel_has_a_jsonschema_the_messages_satisfy(recorded: SimpleNamespace) -> None:
+    """Foxglove decodes JSON channels through their JSON schema: every message must validate (the protobuf
+    channels carry Foxglove's own schemas: tests/eval/test_foxglove_mcap.py)."""
     jsonschema = pytest.importorskip("jsonschema")
     with open(recorded.out, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         assert summary is not None
+        json_schemas = set()
         for channel in summary.channels.values():
             schema = summary.schemas[channel.schema_id]
-            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
-            assert json.loads(schema.data) == SCHEMAS[schema.name]
-        validators = {sid: jsonschema.Draft202012Validator(json.loads(s.data)) for sid, s in summary.schemas.items()}
-        for schema, _, message in reader.iter_messages():
-            validators[schema.id].validate(json.loads(message.data))
+            assert (channel.message_encoding, schema.encoding) in {("json", "jsonschema"), ("protobuf", "protobuf")}
+            if channel.message_encoding == "json":
+                assert json.loads(schema.data) == SCHEMAS[schema.name]
+                json_schemas.add(schema.id)
+        assert len(json_schemas) >= 8
+        validators = {sid: jsonschema.Draft202012Validator(json.loads(summary.schemas[sid].data)) for sid in json_schemas}
+        for schema, channel, message in reader.iter_messages():
+            if channel.message_encoding == "json":
+                validators[schema.id].validate(json.loads(message.data))
 
 
 def test_tf_chain_reproduces_mujoco_link_poses(recorded: SimpleNamespace) -> None:
@@ -155,8 +162,8 @@ def test_chunks_are_flushed_every_flush_interval(tmp_path: Path) -> None:
                             {"text": "stand", "index": 0, "start_s": 0.0, "duration_s": 0.2})
     with open(tmp_path / "f.mcap", "rb") as f:
         chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
-    # flushes after the steps at 0.06 s and 0.12 s and 0.18 s; nothing is left for the close
-    assert [c.message_end_time for c in chunks] == [60_000_000, 120_000_000, 180_000_000]
+    # the head (robot geometry at t = 0) is flushed at once; then after the steps at 0.06, 0.12 and 0.18 s
+    assert [c.message_end_time for c in chunks] == [0, 60_000_000, 120_000_000, 180_000_000]
 
 
 def test_same_seed_gives_identical_recordings(tmp_path: Path, recorded: SimpleNamespace) -> None:
