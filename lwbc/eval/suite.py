@@ -262,6 +262,29 @@ class SuiteCfg:
                             f"got {list(pert.push_interval_s)}")
         self._check_experiments(where)
 
+    def clip_references(self) -> list[tuple[str, str]]:
+        """Every clip name the suite refers to, as ``(where, name)`` pairs (start poses, clip lists)."""
+        refs = [("[episodes] clips", c) for c in self.episodes.clips]
+        if self.episodes.start_clip:
+            refs.append(("[episodes] start_clip", self.episodes.start_clip))
+        for table in EXPERIMENT_TABLES:
+            section = getattr(self, table)
+            if section is None:
+                continue
+            if getattr(section, "start_clip", ""):
+                refs.append((f"[{table}] start_clip", section.start_clip))
+            if table == "stability":
+                refs += [(f"[{table}] clips", c) for c in section.clips]
+        return refs
+
+    def check_clips(self, names: list[str]) -> None:
+        """Raise before any episode runs when a referenced clip is not in the motion library."""
+        where = self.source_path or self.name
+        for ref, name in self.clip_references():
+            if name not in names:
+                shown = ", ".join(names[:20]) + (" ..." if len(names) > 20 else "")
+                raise LwbcError(f"{where}: {ref}: clip {name!r} is not in the motion library; clips: {shown}")
+
     def _check_limits(self, where: str) -> None:
         """Counts and durations within :mod:`lwbc.limits` (checked before any episode runs)."""
         from lwbc import limits as LIM

@@ -41,3 +41,26 @@ def test_suites_with_huge_counts_are_refused_within_two_seconds(key, value, tmp_
     err = capsys.readouterr().err
     assert code == 2 and "limit" in err and err.count("\n") == 1, err
     assert time.perf_counter() - start < 2.0
+
+
+def test_a_bad_clip_name_in_an_experiment_is_reported_before_any_episode(tmp_path, capsys) -> None:
+    """A [stability] clip that is not in the library fails at once (it used to fail after the tracking episodes)."""
+    from lwbc.eval.suite import resolve_suite_path
+
+    text = resolve_suite_path("smoke").read_text()
+    assert "[stability]" in text
+    lines = text.splitlines()
+    start = lines.index("[stability]")
+    for i in range(start + 1, len(lines)):
+        if lines[i].startswith("["):
+            break
+        if lines[i].split("=")[0].strip() == "clips":
+            lines[i] = 'clips = ["no_such_clip"]'
+    text = "\n".join(lines) + "\n"
+    suite = tmp_path / "bad.toml"
+    suite.write_text(text)
+    code = cli.main(["eval", str(suite), "--policy", "test:stand", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "'no_such_clip' is not in the motion library" in err, err
+    metrics = tmp_path / "out" / "metrics.csv"
+    assert not metrics.exists() or len(metrics.read_text().splitlines()) <= 1  # no episode ran
