@@ -16,20 +16,20 @@ from scipy.interpolate import PchipInterpolator
 from scipy.ndimage import gaussian_filter1d
 
 from lwbc.errors import LwbcError
+from lwbc.motion.balance import balance_pelvis
 from lwbc.motion.gait import (
-    Foothold, GaitCfg, Path, contact_loads, flight_intervals, foot_tracks, make_gait_cfg, make_path,
+    WALK_HALF_WIDTH_M, Foothold, GaitCfg, Path, contact_loads, flight_intervals, foot_tracks, make_gait_cfg, make_path,
     make_run_gait_cfg, make_walk_gait_cfg, pelvis_height, plan_footholds, standing_footholds,
-    support_sway,
 )
 from lwbc.motion.procedural import (
     GRAVITY_MPS2, SIDES, STAND_PELVIS_Z_M, BodyInputs, assemble_joints, heading_axes, hip_positions,
-    pelvis_rotations, smootherstep, window,
+    pelvis_rotations, quintic_hermite, smootherstep, window,
 )
 from lwbc.motion.skeleton import HumanMotion, mirror_human_joints
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 FINE_RATE_HZ = 1000.0
-REST_HAND = np.array([0.0496, 0.06, -0.494])
+REST_HAND = np.array([0.0496, 0.075, -0.493])
 """Relaxed hand (wrist) position relative to the shoulder in the chest frame, y outward."""
 REST_POLE = np.array([-1.0, 0.4, -0.1])
 """Relaxed elbow direction hint (backward and out), y outward."""
@@ -109,14 +109,24 @@ def _locomotion(t: np.ndarray, path: Path, gait: GaitCfg,
     fwd = heading_axes(path.yaw)[0]
     # fore-aft foot separation drives the counter-rotation of pelvis, chest and arms
     delta = np.sum((b.ankle_pos_w[:, 0, :2] - b.ankle_pos_w[:, 1, :2]) * fwd, -1)
-    b.pelvis_pos_w[:, :2] = path.xy_w + support_sway(t, holds, path.xy_w, path.yaw, gait.sway_gain)
-    # the pelvis dips while both feet carry the body (inverted-pendulum bob), more when faster
+    # a first guess only: the balance stage replaces the horizontal pelvis path (sway included)
+    b.pelvis_pos_w[:, :2] = path.xy_w
+    # Stepping, the knees bend more (the legs then reach a step without the pelvis dropping, so the
+    # height stays nearly constant, as in the G1's own gait); it dips a little while both feet
+    # carry the body, more when running.
     both = gaussian_filter1d(np.prod(contact_loads(t, holds), axis=1), 0.06 / (t[1] - t[0]), mode="nearest")
-    b.pelvis_pos_w[:, 2] = STAND_PELVIS_Z_M - 0.015 * speed - 0.025 * np.minimum(speed, 1.0) * both
+    lifts = [h.t_lift for plan in holds for h in plan if np.isfinite(h.t_lift)]
+    lands = [h.t_land for plan in holds for h in plan if np.isfinite(h.t_land)]
+    # the crouch is complete by the first lift-off and starts from rest (never before the clip)
+    on = max(min(lifts) - 0.7, 0.0) if lifts else 0.0
+    stepping = window(t, on, max(lands) + 0.7, min(0.6, min(lifts) - on)) if lifts and lands else np.zeros_like(t)
+    run = smootherstep((speed - 1.6) / 0.8)
+    crouch = 0.04 * stepping + 0.045 * np.minimum(speed, 1.6)
+    b.pelvis_pos_w[:, 2] = STAND_PELVIS_Z_M - crouch - (0.012 + 0.02 * run) * both * stepping
     b.pelvis_ypr[:, 0] = path.yaw - 0.12 * delta
     lean = 0.07 * path.vel_h[:, 0]
-    b.spine_rotvec[:, 1], b.spine_rotvec[:, 2], b.head_pitch = lean, 0.18 * delta, -0.7 * lean
-    run = smootherstep((speed - 1.6) / 0.8)
+    # the G1's waist only yaws: lean comes from the pelvis, the chest only counter-rotates
+    b.pelvis_ypr[:, 1], b.spine_rotvec[:, 2], b.head_pitch = lean, 0.18 * delta, -0.7 * lean
     # arms hang from the relaxed pose when walking and bend ~90 degrees, hands forward, when running
     rest_r, rest_phase = np.hypot(REST_HAND[0], REST_HAND[2]), np.arctan2(REST_HAND[0], -REST_HAND[2])
     radius, phase0 = rest_r + run * (0.37 - rest_r), rest_phase + run * (0.75 - rest_phase)
@@ -146,24 +156,24 @@ def _walk(speed_mps: float, t_off: float, ramp_s: float) -> Build:
 
 
 def _run(t: np.ndarray) -> tuple[BodyInputs, Holds]:
-    path = _path(t, v_fwd=2.7 * window(t, 0.8, 6.0, 1.6))
+    path = _path(t, v_fwd=1.75 * window(t, 0.8, 6.0, 1.6))
     return _locomotion(t, path, make_run_gait_cfg(), [(1, 0.8, 6.0)])
 
 
 def _side_step(t: np.ndarray) -> tuple[BodyInputs, Holds]:
     path = _path(t, v_lat=0.33 * window(t, 0.8, 5.8, 0.8))
-    return _locomotion(t, path, make_gait_cfg(0.45, 0.30, 0.05, sway_gain=0.5), [(0, 0.8, 5.8)])
+    return _locomotion(t, path, make_gait_cfg(0.45, 0.30, 0.05, WALK_HALF_WIDTH_M), [(0, 0.8, 5.8)])
 
 
 def _shuffle(t: np.ndarray) -> tuple[BodyInputs, Holds]:
-    v = 0.35 * (window(t, 0.6, 3.4, 0.6) - window(t, 4.2, 7.0, 0.6))
-    return _locomotion(t, _path(t, v_lat=v), make_gait_cfg(0.40, 0.26, 0.04, sway_gain=0.5), [(0, 0.6, 3.4), (1, 4.2, 7.0)])
+    v = 0.35 * (window(t, 0.6, 3.2, 0.6) - window(t, 4.0, 6.6, 0.6))
+    return _locomotion(t, _path(t, v_lat=v), make_gait_cfg(0.40, 0.26, 0.04, WALK_HALF_WIDTH_M), [(0, 0.6, 3.2), (1, 4.0, 6.6)])
 
 
 def _turn(angle_rad: float, t_end: float) -> Build:
     def build(t: np.ndarray) -> tuple[BodyInputs, Holds]:
         path = _path(t, yaw=angle_rad * smootherstep((t - 0.8) / (t_end - 0.8)))
-        return _locomotion(t, path, make_gait_cfg(0.55, 0.40, 0.05), [(0, 0.8, t_end)])
+        return _locomotion(t, path, make_gait_cfg(0.55, 0.40, 0.05, WALK_HALF_WIDTH_M), [(0, 0.8, t_end)])
     return build
 
 
@@ -173,7 +183,7 @@ def _walk_turn(t: np.ndarray) -> tuple[BodyInputs, Holds]:
 
 
 def _step_in_place(t: np.ndarray) -> tuple[BodyInputs, Holds]:
-    return _locomotion(t, _path(t), make_gait_cfg(0.55, 0.38, 0.10), [(1, 0.8, 5.0)])
+    return _locomotion(t, _path(t), make_gait_cfg(0.55, 0.38, 0.10, WALK_HALF_WIDTH_M), [(1, 0.8, 5.0)])
 
 
 # ---------------------------------------------------------------- whole-body recipes
@@ -182,7 +192,7 @@ def _stand_still(t: np.ndarray) -> tuple[BodyInputs, Holds]:
     b, holds = _standing(t)
     env = window(t, 0.0, t[-1], 1.0)
     b.pelvis_pos_w[:, 1] += 0.004 * env * np.sin(2 * np.pi * 0.2 * t)
-    b.spine_rotvec[:, 1] += 0.01 * env * np.sin(2 * np.pi * 0.25 * t)
+    b.pelvis_ypr[:, 1] += 0.01 * env * np.sin(2 * np.pi * 0.25 * t)
     _set_feet(b, holds, _STILL_GAIT)
     return b, holds
 
@@ -219,10 +229,15 @@ def _wave(arms: tuple[int, ...]) -> Build:
 
 
 def _raise(arms: tuple[int, ...]) -> Build:
-    up, up_pole = [0.05, 0.08, 0.49], [0.0, 1.0, 0.0]
-    return _gesture(arms, [0.0, 0.8, 2.1, 3.5, 4.8, 5.6],
-                    [REST_HAND, REST_HAND, up, up, REST_HAND, REST_HAND],
-                    [REST_POLE, REST_POLE, up_pole, up_pole, REST_POLE, REST_POLE])
+    # Up through the front (shoulder flexion), not the side: the G1's shoulder abducts only to
+    # 129 degrees, so a sideways path overhead would need the shoulder to swing round its limits.
+    # the elbow stays in the plane of the raise: pointing back when hanging, down when the arm
+    # is forward, forward when it is up (the shoulder only pitches; no twist to unwind)
+    fwd, fwd_pole = [0.46, 0.11, 0.02], [0.0, 0.3, -1.0]
+    up, up_pole = [0.10, 0.09, 0.47], [1.0, 0.3, 0.0]
+    return _gesture(arms, [0.0, 0.8, 1.5, 2.1, 3.5, 4.1, 4.8, 5.6],
+                    [REST_HAND, REST_HAND, fwd, up, up, fwd, REST_HAND, REST_HAND],
+                    [REST_POLE, REST_POLE, fwd_pole, up_pole, up_pole, fwd_pole, REST_POLE, REST_POLE])
 
 
 _CLAP_APART = [0.30, -0.015, -0.13]
@@ -244,7 +259,7 @@ def _squat(t: np.ndarray) -> tuple[BodyInputs, Holds]:
     q = _keys(t, [0.8, 2.0, 2.3, 3.5, 3.9, 5.1, 5.4, 6.6], [0, 1, 1, 0, 0, 1, 1, 0])
     b.pelvis_pos_w[:, 0] -= 0.10 * q
     b.pelvis_pos_w[:, 2] -= 0.25 * q
-    b.pelvis_ypr[:, 1], b.spine_rotvec[:, 1], b.head_pitch = 0.30 * q, 0.25 * q, -0.35 * q
+    b.pelvis_ypr[:, 1], b.head_pitch = 0.55 * q, -0.35 * q
     arms = _from_sph(_sph(REST_HAND) + q[:, None] * (_sph(np.array([0.47, 0.10, -0.05])) - _sph(REST_HAND)))
     for side in (0, 1):
         b.hand_rel_c[:, side] = _out(arms, side)
@@ -257,7 +272,7 @@ def _bow(t: np.ndarray) -> tuple[BodyInputs, Holds]:
     q = _keys(t, [0.8, 2.0, 3.0, 4.3], [0, 1, 1, 0])
     b.pelvis_pos_w[:, 0] -= 0.07 * q
     b.pelvis_pos_w[:, 2] -= 0.01 * q
-    b.pelvis_ypr[:, 1], b.spine_rotvec[:, 1], b.head_pitch = 0.45 * q, 0.35 * q, 0.15 * q
+    b.pelvis_ypr[:, 1], b.head_pitch = 0.8 * q, 0.15 * q
     _set_feet(b, holds, _STILL_GAIT)
     return b, holds
 
@@ -272,12 +287,12 @@ def _kick(t: np.ndarray) -> tuple[BodyInputs, Holds]:
     right.append(Foothold(right[0].xy_w.copy(), 0.0, t_land=3.1))
     _set_feet(b, holds, _STILL_GAIT)
     key_t = [1.6, 1.65, 2.05, 2.4, 2.75, 3.05, 3.1]
-    off = _keys(t, key_t, [[0, 0], [0, 0], [0.0, 0.20], [0.62, 0.45], [0.0, 0.18], [0, 0], [0, 0]])
+    off = _keys(t, key_t, [[0, 0], [0, 0], [0.0, 0.20], [0.58, 0.42], [0.0, 0.18], [0, 0], [0, 0]])
     b.ankle_pos_w[:, 1, 0] += off[:, 0]
     b.ankle_pos_w[:, 1, 2] += off[:, 1]
     b.foot_pitch[:, 1] += _keys(t, key_t, [0, 0, 0.1, -0.2, 0.0, 0, 0])
     ext = _keys(t, key_t, [0, 0, 0, 1, 0, 0, 0])
-    b.spine_rotvec[:, 1] -= 0.12 * ext
+    b.pelvis_ypr[:, 1] -= 0.12 * ext
     hand, _ = _arm_track(t, [0.6, 1.5, 3.3, 4.2], [REST_HAND, [0.12, 0.22, -0.40], [0.12, 0.22, -0.40], REST_HAND],
                          [REST_POLE] * 4)
     for side in (0, 1):
@@ -286,29 +301,43 @@ def _kick(t: np.ndarray) -> tuple[BodyInputs, Holds]:
 
 
 def _jump(t: np.ndarray) -> tuple[BodyInputs, Holds]:
-    """Two counter-movement jumps of ~12 cm: crouch, push onto the toes, fly, land on the toes."""
+    """Two counter-movement jumps of ~11 cm (the G1's): crouch, push off and land flat-footed (the
+    whole sole stays the support polygon), arms swinging back in the crouch and up in the push.
+
+    The pelvis height is one quintic per phase, joined with continuous velocity and acceleration;
+    it leaves and meets the ground at the ballistic speed and at -g, as a body whose feet stop
+    pushing does, so the flight arc that :func:`pelvis_height` inserts joins without a jolt.
+    """
     b, holds = _standing(t)
-    flight_s = 0.30
-    apex = GRAVITY_MPS2 * flight_s**2 / 8.0
-    z_t, z_v, arm_t, arm_v = [0.0], [0.0], [0.0], [REST_HAND]
-    back, front = [-0.20, 0.08, -0.44], [0.40, 0.12, 0.10]
-    for side in (0, 1):
-        holds[side][0].pitch_off = 0.35
+    flight_s, crouch_m, land_m, off_m = 0.34, 0.14, 0.11, -0.03
+    # leaving the ground 3 cm below standing height keeps the knees bent: a straight leg has no
+    # reach left for the ballistic arc to start from
+    g = GRAVITY_MPS2
+    v_up = 0.5 * g * flight_s
+    z = np.zeros_like(t)
+    arm_t, arm_v = [0.0], [REST_HAND]
+    back, front = [-0.16, 0.08, -0.46], [0.30, 0.12, -0.10]
     for t0 in (0.9, 3.2):
-        up, down = t0 + 0.8, t0 + 0.8 + flight_s
-        z_t += [t0, t0 + 0.5, up, up + flight_s / 2, down, down + 0.25, down + 0.8]
-        z_v += [0.0, -0.14, 0.0, apex, 0.0, -0.11, 0.0]
-        arm_t += [t0, t0 + 0.5, up + 0.05, down + 0.2, down + 0.8]
+        bottom, up = t0 + 0.5, t0 + 0.8
+        down = up + flight_s
+        air = (t > up) & (t < down)
+        z[air] = off_m + v_up * (t[air] - up) - 0.5 * g * (t[air] - up) ** 2
+        for a, c, s0, s1 in ((t0, bottom, (0.0, 0.0, 0.0), (-crouch_m, 0.0, 0.0)),
+                             (bottom, up, (-crouch_m, 0.0, 0.0), (off_m, v_up, -g)),
+                             (down, down + 0.25, (off_m, -v_up, -g), (-land_m, 0.0, 0.0)),
+                             (down + 0.25, down + 0.8, (-land_m, 0.0, 0.0), (0.0, 0.0, 0.0))):
+            m = (t >= a) & (t <= c)
+            z[m] = quintic_hermite(t[m], a, c, s0, s1)
+        arm_t += [t0, bottom, up + 0.05, down + 0.2, down + 0.8]
         arm_v += [REST_HAND, back, front, front, REST_HAND]
         for side in (0, 1):
             holds[side][-1].t_lift = up
-            holds[side][-1].pitch_off = 0.35
-            holds[side].append(Foothold(holds[side][0].xy_w.copy(), 0.0, down, np.inf, 0.25, 0.0, 0.12))
-    b.pelvis_pos_w[:, 2] += _keys(t, z_t, z_v)
+            holds[side].append(Foothold(holds[side][0].xy_w.copy(), 0.0, down, np.inf, 0.0, 0.0, 0.12))
+    b.pelvis_pos_w[:, 2] += z
     hand, pole = _arm_track(t, arm_t, arm_v, [REST_POLE] * len(arm_t))
     for side in (0, 1):
         b.hand_rel_c[:, side], b.elbow_pole_c[:, side] = _out(hand, side), _out(pole, side)
-    gait = make_gait_cfg(0.5, 0.3, 0.12, swing_delay=0.1)
+    gait = make_gait_cfg(0.5, 0.3, 0.12, swing_delay=0.0)
     _set_feet(b, holds, gait)
     return b, holds
 
@@ -323,7 +352,7 @@ _RECIPES: tuple[_Recipe, ...] = (
     _Recipe("walk_forward", ("a person walks forward", "someone walks straight ahead at a normal pace",
                              "a person walks forward a few steps and stops"), "easy", 7.0, _walk(1.1, 5.6, 1.2)),
     _Recipe("walk_forward_brisk", ("a person walks forward briskly", "someone walks quickly straight ahead",
-                                   "a person walks fast in a hurry"), "hard", 7.0, _walk(1.5, 5.6, 1.4)),
+                                   "a person walks fast in a hurry"), "hard", 7.0, _walk(1.36, 5.6, 1.4)),
     _Recipe("walk_backward", ("a person walks backward", "someone steps backwards slowly",
                               "a person walks back a few steps"), "easy", 7.0, _walk(-0.5, 5.6, 1.0)),
     _Recipe("walk_then_stop", ("a person walks forward and then stops", "someone walks ahead, stops and stands still",
@@ -399,9 +428,14 @@ def _render(recipe: _Recipe, fps: float) -> np.ndarray:
     """Joint positions (T, 22, 3) of a recipe sampled at ``fps``."""
     t_fine = np.linspace(0.0, recipe.duration_s, int(round(recipe.duration_s * FINE_RATE_HZ)) + 1)
     b, holds = recipe.build(t_fine)
-    hips = hip_positions(b.pelvis_pos_w, pelvis_rotations(b.pelvis_ypr))
-    b.pelvis_pos_w[:, 2] = pelvis_height(t_fine, b.pelvis_pos_w[:, 2], hips, b.pelvis_pos_w[:, 2],
-                                         b.ankle_pos_w, flight_intervals(holds))
+    flights = flight_intervals(holds)
+
+    def settle(body: BodyInputs, z_nom: np.ndarray) -> None:
+        nominal = np.c_[body.pelvis_pos_w[:, :2], z_nom]
+        hips = hip_positions(nominal, pelvis_rotations(body.pelvis_ypr))
+        body.pelvis_pos_w[:, 2] = pelvis_height(body.t_s, z_nom, hips, z_nom, body.ankle_pos_w, flights)
+
+    balance_pelvis(b, holds, settle)
     n = int(np.floor(recipe.duration_s * fps + 1e-9)) + 1
     return assemble_joints(b.resample(np.arange(n) / fps))
 

@@ -39,7 +39,7 @@ from lwbc.motion.bvh_names import CENTIMETRE_M, CMU_SCALE_M, match_flavour
 from lwbc.motion.skeleton import JOINT_INDEX, SMPL_JOINT_NAMES, HumanMotion
 from lwbc.motion.sources import (
     FailureCollector, LoadResult, align_to_canonical_frame, check_difficulty, check_leg_length, check_no_teleports,
-    ManifestEntry, interpolate_polyline, leading_artefact_frames, read_manifest, verify_sha256, y_up_to_z_up,
+    ManifestEntry, interpolate_polyline, leading_artefact_frames, leading_blend_frames, read_manifest, verify_sha256, y_up_to_z_up,
 )
 
 SPINE_FRACTIONS = (0.23, 0.48, 0.60)
@@ -309,11 +309,14 @@ def load_bvh(path: str | Path, *, fps: float | None = None, scale_m: float | Non
                      f"(CMU units {CMU_SCALE_M}, centimetres {CENTIMETRE_M})")
     skip = leading_artefact_frames(joints[:, 0], rate)
     joints, lines = joints[skip:], lines[skip:]
+    blend = leading_blend_frames(joints, rate)
+    joints, lines = joints[blend:], lines[blend:]
     check_no_teleports(joints[:, 0], rate, [f"{where}:{n}" for n in lines])
     joints = align_to_canonical_frame(joints, rate, where)
     source = {"loader": "bvh", "file": str(path), "flavour": flavour.name, "scale_m": scale,
               "header_fps": header_fps, "fps": rate, "tpose_dropped": bool(drop_tpose),
-              "first_frame": int(drop_tpose) + skip, "num_file_frames": int(clip.frames.shape[0])}
+              "first_frame": int(drop_tpose) + skip + blend, "blend_in_frames": blend,
+              "num_file_frames": int(clip.frames.shape[0])}
     try:
         return HumanMotion(name=name or path.stem, joints_w=joints, fps=rate,
                            captions=tuple(captions), difficulty=difficulty, source=source)

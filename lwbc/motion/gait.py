@@ -14,9 +14,13 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.motion.procedural import (
-    ANKLE_HEIGHT_M, GRAVITY_MPS2, HEEL_SOLE_F, LEG_REACH_M, SIDES, STANCE_HALF_WIDTH_M, TOE_SOLE_F,
-    heading_axes, mat_vec, rot_zy, smootherstep,
+    ANKLE_HEIGHT_M, FOOT_CENTRE_X_M, GRAVITY_MPS2, HEEL_SOLE_F, LEG_REACH_M, SIDES, STANCE_HALF_WIDTH_M, TOE_SOLE_F,
+    heading_axes, mat_vec, plateau_step, quintic_hermite, rot_zy, smootherstep,
 )
+
+
+WALK_HALF_WIDTH_M = STANCE_HALF_WIDTH_M
+"""Lateral ankle offset from the path when walking or stepping (the standing stance's)."""
 
 
 @dataclass(frozen=True)
@@ -33,11 +37,12 @@ class GaitCfg:
     """Extra ankle lift at mid-swing."""
     half_width_m: tuple[float, ...]
     """Lateral ankle offset from the body path."""
-    push_pitch_per_m: float = 0.7
-    """Push-off heel lift (rad) per metre of forward foot travel in the coming swing."""
+    push_pitch_per_m: float = 0.0
+    """Push-off heel lift (rad) per metre of forward foot travel in the coming swing (0: the
+    G1's flat-footed gait, whose support polygon is the whole sole throughout a stance)."""
     max_push_pitch: float = 0.9
     """Largest push-off pitch (rad)."""
-    land_pitch_per_m: float = 0.26
+    land_pitch_per_m: float = 0.0
     """Heel-strike toe lift (rad) per metre of forward foot travel in the swing just ended."""
     max_land_pitch: float = 0.35
     """Largest heel-strike toe lift (rad)."""
@@ -48,9 +53,19 @@ class GaitCfg:
     max_roll_s: float = 0.3
     """Longest roll-on or roll-off."""
     swing_delay: float = 0.06
-    """Fraction of the swing at each end in which the foot only rises or sets down."""
-    sway_gain: float = 0.25
-    """Lateral pelvis shift towards the supporting foot, as a fraction of its offset."""
+    swing_settle: float = 0.06
+    """Fraction of the swing at its end in which the foot only sets down (no horizontal motion)."""
+    swing_ramp: float = 0.25
+    swing_turn_delay: float = 0.15
+    """Fraction of the swing at each end in which the foot keeps its yaw and pitch."""
+    swing_clearance_m: float = 0.006
+    """Height the foot rises (and falls) within ``swing_clear_frac`` of the swing at each end,
+    on top of the swing's arc: the sole clears the floor at once."""
+    swing_clear_frac: float = 0.15
+    """Fraction of the swing spent speeding the foot up (and as much slowing it down): the foot
+    cruises in between, so its peak speed, and the leg's joint speeds, are 1 / (1 - ramp) times
+    the average rather than 1.875 times (a quintic)."""
+    """Fraction of the swing at its start in which the foot only rises."""
     over_foot_frac: float = 0.4
     """Point of a stance (fraction from touch-down) at which the pelvis passes over the foot."""
 
@@ -78,17 +93,22 @@ def make_gait_cfg(period_s: float, swing_s: float, swing_height_m: float,
 
 
 def make_walk_gait_cfg() -> GaitCfg:
-    """Human walking: cadence rises from 100 to 136 steps/min between 0.6 and 1.5 m/s."""
-    w = STANCE_HALF_WIDTH_M
-    return GaitCfg((0.0, 0.6, 1.1, 1.5), (0.55, 0.60, 0.50, 0.44), (0.42, 0.45, 0.40, 0.36),
-                   (0.05, 0.05, 0.06, 0.07), (w, w, w - 0.005, w - 0.01))
+    """Walking for the G1: flat-footed (the whole sole is the support polygon throughout a stance),
+    cadence rising from 120 to 176 steps/min between 0.6 and 1.5 m/s: short steps keep the flat
+    stance foot within the ankle's range and the joints under 8 rad/s."""
+    w = WALK_HALF_WIDTH_M
+    return GaitCfg((0.0, 0.6, 1.1, 1.5), (0.5, 0.5, 0.42, 0.34), (0.38, 0.38, 0.34, 0.29),
+                   (0.05, 0.05, 0.045, 0.03), (w, w, w, w), swing_delay=0.03, swing_settle=0.03)
 
 
 def make_run_gait_cfg() -> GaitCfg:
-    """Running: ~175 steps/min at 2.7 m/s with 0.21 s stance and 0.13 s flight; walk-like from rest."""
-    w = STANCE_HALF_WIDTH_M
-    return GaitCfg((0.0, 1.0, 2.0, 2.7), (0.42, 0.40, 0.36, 0.34), (0.34, 0.42, 0.46, 0.47),
-                   (0.06, 0.09, 0.13, 0.15), (w, 0.08, 0.065, 0.06), max_land_pitch=0.2, swing_delay=0.06)
+    """Running for the G1: a quick, low jog, 180 steps/min at 2.1 m/s (skeleton units) with
+    0.22 s stance and 0.06 s flight; walk-like from rest. Short, flat strides keep the joints
+    under 8 rad/s."""
+    w = WALK_HALF_WIDTH_M
+    return GaitCfg((0.0, 1.0, 1.6, 2.1), (0.44, 0.40, 0.36, 0.34), (0.34, 0.38, 0.44, 0.46),
+                   (0.05, 0.05, 0.05, 0.05), (w, w, 0.115, 0.11), swing_delay=0.02, swing_settle=0.02,
+                   swing_clearance_m=0.015, swing_clear_frac=0.15)
 
 
 @dataclass(frozen=True)
@@ -139,8 +159,8 @@ class Foothold:
 
 def standing_footholds(xy_w: np.ndarray, yaw: float, half_width_m: float = STANCE_HALF_WIDTH_M) -> list[list[Foothold]]:
     """The two feet of a relaxed stance around a body position."""
-    left = heading_axes(np.array(yaw))[1]
-    return [[Foothold(np.asarray(xy_w) + s * half_width_m * left, yaw)] for s in SIDES]
+    fwd, left = heading_axes(np.array(yaw))
+    return [[Foothold(np.asarray(xy_w) - FOOT_CENTRE_X_M * fwd + s * half_width_m * left, yaw)] for s in SIDES]
 
 
 def plan_footholds(path: Path, gait: GaitCfg, segments: list[tuple[int, float, float]]) -> list[list[Foothold]]:
@@ -164,7 +184,8 @@ def plan_footholds(path: Path, gait: GaitCfg, segments: list[tuple[int, float, f
             xy, yaw, vel = path.at(tau)
             # sideways travel widens the stance so the trailing foot closes up without crossing
             half = gait.at("half_width_m", float(np.hypot(*vel))) + 0.5 * abs(vel[1]) * period
-            target = xy + SIDES[side] * half * heading_axes(np.array(yaw))[1]
+            fwd, left = heading_axes(np.array(yaw))
+            target = xy - FOOT_CENTRE_X_M * fwd + SIDES[side] * half * left
             prev = holds[side][-1]
             step = target - prev.xy_w
             if tau >= t_stop and np.hypot(*step) < 0.01 and abs(yaw - prev.yaw) < 0.02:
@@ -220,14 +241,23 @@ def foot_tracks(holds: list[list[Foothold]], t_s: np.ndarray, gait: GaitCfg) -> 
             nxt = plan[i + 1]
             m = (t_s > h.t_lift) & (t_s < nxt.t_land)
             u = (t_s[m] - h.t_lift) / (nxt.t_land - h.t_lift)
-            s = smootherstep((u - a) / (1.0 - 2.0 * a))[:, None]
+            s = plateau_step((u - a) / (1.0 - a - gait.swing_settle), gait.swing_ramp)[:, None]
             a0 = _rolled_ankle(h, np.array([h.pitch_off]))[0]
             a1 = _rolled_ankle(nxt, np.array([nxt.pitch_land]))[0]
             ankle[m, side, :2] = a0[:2] + s * (a1[:2] - a0[:2]) + np.sin(np.pi * s) * _swing_bulge(
                 a0[:2], a1[:2], holds[1 - side], 0.5 * (h.t_lift + nxt.t_land))
-            ankle[m, side, 2] = a0[2] + smootherstep(u) * (a1[2] - a0[2]) + nxt.swing_height_m * np.sin(np.pi * u) ** 2
-            yaw[m, side] = h.yaw + s[:, 0] * (nxt.yaw - h.yaw)
-            pitch[m, side] = h.pitch_off + s[:, 0] * (nxt.pitch_land - h.pitch_off)
+            # a quick, small clearance lift at both ends, so the sole leaves (and meets) the floor at
+            # once rather than skimming it while the foot already travels
+            f = gait.swing_clear_frac
+            clear = gait.swing_clearance_m * smootherstep(u / f) * smootherstep((1.0 - u) / f)
+            ankle[m, side, 2] = (a0[2] + smootherstep(u) * (a1[2] - a0[2]) + clear
+                                 + nxt.swing_height_m * np.sin(np.pi * u) ** 2)
+            # the foot turns in the middle of the swing only, clear of the floor: turning a foot whose
+            # toe or heel is still down would drag it along the floor
+            r = gait.swing_turn_delay
+            turn = smootherstep((u - r) / (1.0 - 2.0 * r))
+            yaw[m, side] = h.yaw + turn * (nxt.yaw - h.yaw)
+            pitch[m, side] = h.pitch_off + turn * (nxt.pitch_land - h.pitch_off)
     return ankle, yaw, pitch
 
 
@@ -251,34 +281,13 @@ def contact_loads(t_s: np.ndarray, holds: list[list[Foothold]]) -> np.ndarray:
     return load
 
 
-def support_sway(t_s: np.ndarray, holds: list[list[Foothold]], path_xy_w: np.ndarray,
-                 path_yaw: np.ndarray, gain: float, sigma_s: float = 0.1) -> np.ndarray:
-    """(T, 2) lateral pelvis shift towards the loaded foot (weight transfer), smoothed in time."""
-    from scipy.ndimage import gaussian_filter1d
-
-    load = np.zeros(t_s.shape + (2,))
-    pos = np.zeros(t_s.shape + (2, 2))
-    for side, plan in enumerate(holds):
-        for h in plan:
-            m = (t_s >= h.t_land) & (t_s <= h.t_lift)
-            load[m, side], pos[m, side] = 1.0, h.xy_w
-    total = load.sum(1)
-    support = np.where(total[:, None] > 0, (load[..., None] * pos).sum(1) / np.maximum(total, 1)[:, None], path_xy_w)
-    left = heading_axes(path_yaw)[1]
-    lateral = gain * np.sum((support - path_xy_w) * left, -1)
-    return gaussian_filter1d(lateral, sigma_s / (t_s[1] - t_s[0]), mode="nearest")[:, None] * left
-
-
-def _hermite(u: np.ndarray, p0: float, m0: float, p1: float, m1: float) -> np.ndarray:
-    u2, u3 = u * u, u * u * u
-    return (2 * u3 - 3 * u2 + 1) * p0 + (u3 - 2 * u2 + u) * m0 + (3 * u2 - 2 * u3) * p1 + (u3 - u2) * m1
-
-
 def pelvis_height(t_s: np.ndarray, z_nom: np.ndarray, hips_w: np.ndarray, pelvis_z_ref: np.ndarray,
                   ankle_w: np.ndarray, flights: list[tuple[float, float]],
                   sigma_s: float = 0.03, blend_s: float = 0.12) -> np.ndarray:
     """Pelvis height: the nominal height lowered smoothly where a leg would over-reach, with
-    ballistic arcs in flight phases joined C1 to the supported parts.
+    ballistic arcs in flight phases joined to the supported parts with continuous velocity and
+    acceleration (the body leaves and meets the ground at -g, as it does when the feet stop or
+    start pushing; a jump in acceleration would ask the floor to pull).
 
     ``hips_w`` are hip positions computed with the pelvis at ``pelvis_z_ref``. Every correction
     only lowers the pelvis, so the legs stay within reach.
@@ -293,7 +302,9 @@ def pelvis_height(t_s: np.ndarray, z_nom: np.ndarray, hips_w: np.ndarray, pelvis
     deficit = maximum_filter1d(np.maximum(z_nom - cap, 0.0), 2 * radius + 1, mode="nearest")
     z = z_nom - gaussian_filter1d(deficit, sigma_s / dt, truncate=3.0, mode="nearest")
     vz = np.gradient(z, dt)
+    az = np.gradient(vz, dt)
     z_out = z.copy()
+    g = GRAVITY_MPS2
     arcs = []
     for t_up, t_down in flights:
         dur = t_down - t_up
@@ -308,21 +319,17 @@ def pelvis_height(t_s: np.ndarray, z_nom: np.ndarray, hips_w: np.ndarray, pelvis
     ends = [(-np.inf, None, None)] + [(a[1], a[4], a[5]) for a in arcs]
     starts = [(a[0], a[2], a[3]) for a in arcs] + [(np.inf, None, None)]
     for (t_a, za, va), (t_b, zb, vb) in zip(ends, starts):
+        def gap(t_e: float, z_e: float, v_e: float) -> tuple[float, float, float]:
+            return (z_e - np.interp(t_e, t_s, z), v_e - np.interp(t_e, t_s, vz), -g - np.interp(t_e, t_s, az))
+
         if np.isfinite(t_a) and np.isfinite(t_b) and t_b - t_a <= 2 * blend_s:
             m = (t_s > t_a) & (t_s < t_b)
-            u, span = (t_s[m] - t_a) / (t_b - t_a), t_b - t_a
-            dz_a, dv_a = za - np.interp(t_a, t_s, z), va - np.interp(t_a, t_s, vz)
-            dz_b, dv_b = zb - np.interp(t_b, t_s, z), vb - np.interp(t_b, t_s, vz)
-            z_out[m] = z[m] + _hermite(u, dz_a, dv_a * span, dz_b, dv_b * span)
+            z_out[m] = z[m] + quintic_hermite(t_s[m], t_a, t_b, gap(t_a, za, va), gap(t_b, zb, vb))
             continue
         if np.isfinite(t_a):
             m = (t_s > t_a) & (t_s < t_a + blend_s)
-            u = (t_s[m] - t_a) / blend_s
-            dz, dv = za - np.interp(t_a, t_s, z), va - np.interp(t_a, t_s, vz)
-            z_out[m] = z[m] + _hermite(u, dz, dv * blend_s, 0.0, 0.0)
+            z_out[m] = z[m] + quintic_hermite(t_s[m], t_a, t_a + blend_s, gap(t_a, za, va), (0.0, 0.0, 0.0))
         if np.isfinite(t_b):
             m = (t_s > t_b - blend_s) & (t_s < t_b)
-            u = (t_s[m] - t_b + blend_s) / blend_s
-            dz, dv = zb - np.interp(t_b, t_s, z), vb - np.interp(t_b, t_s, vz)
-            z_out[m] = z[m] + _hermite(u, 0.0, 0.0, dz, dv * blend_s)
+            z_out[m] = z[m] + quintic_hermite(t_s[m], t_b - blend_s, t_b, (0.0, 0.0, 0.0), gap(t_b, zb, vb))
     return z_out

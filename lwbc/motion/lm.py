@@ -80,22 +80,28 @@ def difference_qpos(qpos: np.ndarray) -> np.ndarray:
 # --- the banded normal equations ---------------------------------------------------------------
 
 class SmoothedNormalSolver:
-    """Solves (blockdiag(blocks) + damping I + w_smooth S^T S) x = rhs for one sequence length.
+    """Solves (blockdiag(blocks) + damping I + w_smooth S1^T S1 + w_accel S2^T S2) x = rhs.
 
-    ``blocks`` is (T, n, n) symmetric positive semi-definite, ``rhs`` (T, n); S is the
-    first-difference matrix [-I I; -I I; ...], so the matrix is banded with half-bandwidth n
-    (the coupling blocks are -w I) and a banded Cholesky (LAPACK pbsv) solves it in O(T n^3).
+    ``blocks`` is (T, n, n) symmetric positive semi-definite, ``rhs`` (T, n); S1 is the
+    first-difference matrix [-I I; -I I; ...] and S2 the second-difference matrix
+    [I -2I I; ...], so the matrix is banded with half-bandwidth n (2n with S2: the coupling
+    blocks are multiples of I) and a banded Cholesky (LAPACK pbsv) solves it in O(T n^3).
     ``fixed`` (T, n) marks unknowns held at zero (joints pressed against a limit): their rows and
     columns are removed, so the other unknowns see them as constants.
     """
 
-    def __init__(self, num: int, n: int, w_smooth: float) -> None:
-        self.num, self.n, self.w_smooth = num, n, w_smooth
+    def __init__(self, num: int, n: int, w_smooth: float, w_accel: float = 0.0) -> None:
+        self.num, self.n, self.w_smooth, self.w_accel = num, n, w_smooth, w_accel
         # Each block sits in the top half of a zero-padded (2n, n) slab, so one strided view
         # reads the lower band, ab[k, t n + j] = A_t[j + k, j], without a scatter: rows past the
         # block land in the padding, which stays zero across solves.
         self._slab = np.zeros((num, 2 * n, n))
-        self._count = _smooth_diag_count(num)[:, None] * w_smooth
+        d0, d1, d2 = difference_gram_diagonals(num)
+        self._count = (w_smooth * d0[0] + w_accel * d0[1])[:, None]
+        self._coupling1 = np.zeros(num)
+        self._coupling1[:-1] = w_smooth * d1[0] + w_accel * d1[1]
+        self._coupling2 = np.zeros(num)
+        self._coupling2[:max(num - 2, 0)] = w_accel * d2
 
     def solve(self, blocks: np.ndarray, rhs: np.ndarray, damping: float = 0.0,
               fixed: np.ndarray | None = None) -> np.ndarray:
@@ -114,12 +120,19 @@ class SmoothedNormalSolver:
         st = self._slab.strides
         band = np.lib.stride_tricks.as_strided(self._slab, shape=(n + 1, num, n),
                                                strides=(st[1], st[0], st[1] + st[2]))
-        ab = band.reshape(n + 1, num * n)
-        coupling = np.full((num, n), -self.w_smooth)
-        coupling[-1] = 0.0
+        coupling1 = np.repeat(self._coupling1[:, None], n, axis=1)
         if fixed is not None:
-            coupling[:-1][fixed[:-1] | fixed[1:]] = 0.0
-        ab[n] = coupling.reshape(-1)
+            coupling1[:-1][fixed[:-1] | fixed[1:]] = 0.0
+        if self.w_accel > 0.0 and num > 2:
+            ab = np.zeros((2 * n + 1, num * n))
+            ab[:n] = band[:n].reshape(n, num * n)
+            coupling2 = np.repeat(self._coupling2[:, None], n, axis=1)
+            if fixed is not None:
+                coupling2[:-2][fixed[:-2] | fixed[2:]] = 0.0
+            ab[2 * n] = coupling2.reshape(-1)
+        else:
+            ab = band.reshape(n + 1, num * n)
+        ab[n] = coupling1.reshape(-1)
         try:
             sol = solveh_banded(ab, rhs.reshape(-1), lower=True, check_finite=False)
         except np.linalg.LinAlgError as error:
@@ -128,23 +141,34 @@ class SmoothedNormalSolver:
 
 
 def solve_smoothed_normal_equations(blocks: np.ndarray, w_smooth: float, rhs: np.ndarray,
-                                    fixed: np.ndarray | None = None) -> np.ndarray:
+                                    fixed: np.ndarray | None = None, w_accel: float = 0.0) -> np.ndarray:
     """One-off :class:`SmoothedNormalSolver` solve (no damping)."""
-    return SmoothedNormalSolver(blocks.shape[0], blocks.shape[1], w_smooth).solve(blocks, rhs, fixed=fixed)
+    return SmoothedNormalSolver(blocks.shape[0], blocks.shape[1], w_smooth, w_accel).solve(blocks, rhs, fixed=fixed)
 
 
-def _smooth_diag_count(num: int) -> np.ndarray:
-    """Diagonal of S^T S per frame: 1 at both ends, 2 inside (0 for a single frame)."""
-    count = np.full(num, 2.0)
-    count[[0, -1]] = 1.0
-    return count if num > 1 else np.zeros(1)
+def difference_gram_diagonals(num: int) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray],
+                                                  np.ndarray]:
+    """Diagonals of S1^T S1 and S2^T S2 for T frames: ((d0_1, d0_2), (d1_1, d1_2), d2_2), where
+    d0 is the main diagonal (T,), d1 the first off-diagonal (T-1,) and d2 the second (T-2,)."""
+    ones1, ones2 = np.ones(max(num - 1, 0)), np.ones(max(num - 2, 0))
+    d0_1 = np.convolve(ones1, [1.0, 1.0]) if num > 1 else np.zeros(num)
+    d0_2 = np.convolve(ones2, [1.0, 4.0, 1.0]) if num > 2 else np.zeros(num)
+    d1_1 = -ones1
+    d1_2 = np.convolve(ones2, [-2.0, -2.0]) if num > 2 else np.zeros(max(num - 1, 0))
+    return (d0_1, d0_2), (d1_1, d1_2), ones2
 
 
-def smoothed_normal_matrix_dense(blocks: np.ndarray, w_smooth: float) -> np.ndarray:
+def second_difference(diff: np.ndarray) -> np.ndarray:
+    """Second tangent differences (T-2, nv) from first differences (T-1, nv)."""
+    return np.diff(diff, axis=0)
+
+
+def smoothed_normal_matrix_dense(blocks: np.ndarray, w_smooth: float, w_accel: float = 0.0) -> np.ndarray:
     """The same matrix as :func:`solve_smoothed_normal_equations` solves, dense (for checking)."""
     num, n = blocks.shape[0], blocks.shape[1]
-    s = np.kron(np.eye(num - 1, num, 1) - np.eye(num - 1, num), np.eye(n))
-    dense = w_smooth * s.T @ s
+    s1 = np.kron(np.eye(num - 1, num, 1) - np.eye(num - 1, num), np.eye(n))
+    s2 = np.kron(np.eye(num - 2, num) - 2 * np.eye(num - 2, num, 1) + np.eye(num - 2, num, 2), np.eye(n))
+    dense = w_smooth * s1.T @ s1 + w_accel * s2.T @ s2
     for t in range(num):
         dense[t * n:(t + 1) * n, t * n:(t + 1) * n] += blocks[t]
     return dense

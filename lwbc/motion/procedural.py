@@ -2,34 +2,41 @@
 
 A rigid human skeleton driven by continuous-time inputs (pelvis pose, spine bend, foot poses,
 hand targets) and analytic two-link IK for the limbs. Footstep plans, foot trajectories and the
-pelvis height that drive the legs live in :mod:`lwbc.motion.gait`.
+pelvis height that drive the legs live in :mod:`lwbc.motion.gait`; the centre-of-mass plan that
+keeps the zero-moment point over the feet lives in :mod:`lwbc.motion.balance`.
 
-Skeleton: SMPL-neutral-like proportions of a ~1.70 m adult, in metres, canonical frame (x
-forward, y left, z up). Offsets are from the parent joint, in the parent's frame, left side
-shown (the right side mirrors y):
+The library exists to be performed by the G1, so the skeleton's lower body has the G1's
+proportions scaled up by ``1 / G1_SCALE`` (legs 0.78 m): the hip width, the thigh-to-shin ratio,
+the ankle height and the sole's heel and toe. Retargeting scales limbs bone by bone and roots the
+legs at the G1's own hips (:mod:`lwbc.motion.scaling`), so with these proportions every foot
+target is exactly ``G1_SCALE`` times this skeleton's foot: footholds, stance width, sole contact
+and the support polygon planned here are the G1's. The upper body keeps human (SMPL-neutral-like)
+proportions; retargeting keeps its limb directions, not lengths.
+
+Skeleton in metres, canonical frame (x forward, y left, z up). Offsets are from the parent joint,
+in the parent's frame, left side shown (the right side mirrors y):
 
 ============  ============  =====================================================
 joint         parent        offset or bone length
 ============  ============  =====================================================
-left_hip      pelvis        (-0.005, 0.07, -0.09)
-left_knee     left_hip      thigh 0.38
-left_ankle    left_knee     shin 0.40; the ankle is 0.08 above a flat sole
-left_foot     left_ankle    (0.12, 0, -0.06): the toe joint, 0.02 above the floor
-spine1        pelvis        (-0.02, 0, 0.11)
+left_hip      pelvis        (0, 0.1499, -0.09): the G1's hip width
+left_knee     left_hip      thigh 0.3939
+left_ankle    left_knee     shin 0.3861; the ankle is 0.0677 above a flat sole
+left_foot     left_ankle    (0.15, 0, -0.0477): the toe joint, 0.02 above the floor
+spine1        pelvis        (0, 0, 0.11): above the hips, so retargeting's pelvis frame is the pelvis'
 spine2        spine1        (0.02, 0, 0.135)
 spine3        spine2        (0, 0, 0.055)
 neck          spine3        (-0.02, 0, 0.215)
-head          neck          (0.05, 0, 0.09); the crown is ~0.15 above it (1.70 m)
+head          neck          (0.05, 0, 0.09); the crown is ~0.15 above it
 left_collar   spine3        (-0.01, 0.07, 0.12)
-left_shoulder left_collar   (-0.01, 0.12, 0.04): shoulders 1.40 m high, 0.38 m apart
+left_shoulder left_collar   (-0.01, 0.12, 0.04): shoulders 0.38 m apart
 left_elbow    left_shoulder upper arm 0.26
 left_wrist    left_elbow    forearm 0.25
 ============  ============  =====================================================
 
-Standing, the pelvis is 0.94 m high, the knees are bent 18 degrees (close to the G1's default
-stance) and the ankles are 0.19 m apart.
-Foot soles are modelled by two points in the foot frame (heel and toe), which pivot during
-heel strike and push-off so stance feet never slide.
+Standing, the knees are bent about 17 degrees (the G1's home stance) and the ankles are a little
+inside the hips. Foot soles are modelled by two points in the foot frame, the G1 sole's heel and toe
+ends, which pivot during heel strike and push-off so stance feet never slide.
 """
 
 from __future__ import annotations
@@ -40,27 +47,42 @@ import numpy as np
 from scipy.interpolate import interp1d
 from scipy.spatial.transform import Rotation
 
-THIGH_M = 0.38
-SHIN_M = 0.40
+G1_LEG_M = 0.6061
+"""The G1's hip-to-ankle length (thigh 0.3061 + shin 0.3000, measured on the model)."""
+G1_SCALE = G1_LEG_M / 0.78
+"""Robot over skeleton length: retargeting scales this skeleton's root trajectory by it."""
+THIGH_M = 0.30614 / G1_SCALE
+SHIN_M = 0.30001 / G1_SCALE
 UPPER_ARM_M = 0.26
 FOREARM_M = 0.25
-ANKLE_HEIGHT_M = 0.08
-STANCE_HALF_WIDTH_M = 0.095
-"""Lateral distance of each ankle from the body midline in a relaxed stance."""
+ANKLE_HEIGHT_M = 0.0526 / G1_SCALE
+"""Ankle (pitch axis) above the bottom of the G1's sole capsules."""
+STANCE_HALF_WIDTH_M = 0.097 / G1_SCALE
+"""Lateral distance of each ankle from the body midline, standing and stepping: 2 cm inside the
+G1's hips (its home stance has them under the hips), so the centre of mass sways less from foot
+to foot."""
 LEG_REACH_M = 0.985 * (THIGH_M + SHIN_M)
 """Longest hip-ankle distance used, short of full extension so the knee always keeps a bend."""
 STAND_LEG_M = 0.768
-GRAVITY_MPS2 = 9.81
+GRAVITY_MPS2 = 9.81 / G1_SCALE
+"""Gravity in the skeleton's units. Retargeting scales lengths by ``G1_SCALE`` and keeps time, so
+for the G1 to move under 9.81 m/s^2 (dynamically similar: the same ZMP relative to its feet, the
+same ballistic flight) the skeleton moves under 9.81 / G1_SCALE."""
 
-HIP_OFFSET = np.array([-0.005, 0.07, -0.09])
-SPINE_OFFSETS = (np.array([-0.02, 0.0, 0.11]), np.array([0.02, 0.0, 0.135]), np.array([0.0, 0.0, 0.055]))
+HIP_OFFSET = np.array([0.0, 0.116452 / G1_SCALE, -0.09])
+SPINE_OFFSETS = (np.array([0.0, 0.0, 0.11]), np.array([0.02, 0.0, 0.135]), np.array([0.0, 0.0, 0.055]))
 NECK_OFFSET = np.array([-0.02, 0.0, 0.215])
 HEAD_OFFSET = np.array([0.05, 0.0, 0.09])
 COLLAR_OFFSET = np.array([-0.01, 0.07, 0.12])
 SHOULDER_OFFSET = np.array([-0.01, 0.12, 0.04])
-TOE_OFFSET_F = np.array([0.12, 0.0, -0.06])
-TOE_SOLE_F = np.array([0.12, 0.0, -ANKLE_HEIGHT_M])
-HEEL_SOLE_F = np.array([-0.05, 0.0, -ANKLE_HEIGHT_M])
+TOE_OFFSET_F = np.array([0.15, 0.0, 0.02 - ANKLE_HEIGHT_M])
+TOE_SOLE_F = np.array([0.132 / G1_SCALE, 0.0, -ANKLE_HEIGHT_M])
+HEEL_SOLE_F = np.array([-0.054 / G1_SCALE, 0.0, -ANKLE_HEIGHT_M])
+FOOT_CENTRE_X_M = 0.5 * (TOE_SOLE_F[0] + HEEL_SOLE_F[0])
+"""Middle of the sole, ahead of the ankle: where a standing body keeps its centre of mass, so feet
+are placed this far behind the body path (a body turning on the spot turns about its centre)."""
+SOLE_HALF_WIDTH_M = 0.018 / G1_SCALE
+"""Half-width of the G1 sole's support polygon along most of its length (capsule ends)."""
 SIDES = (1.0, -1.0)
 """Sign of +y for side index 0 (left) and 1 (right)."""
 
@@ -74,6 +96,34 @@ def smootherstep(x: np.ndarray | float) -> np.ndarray:
     return x * x * x * (x * (6.0 * x - 15.0) + 10.0)
 
 
+def plateau_step(x: np.ndarray | float, ramp: float = 0.3) -> np.ndarray:
+    """0 -> 1 ramp whose speed rises smoothly (a cubic) over the first ``ramp`` of the interval,
+    holds, and falls symmetrically: zero velocity and acceleration at both ends like
+    :func:`smootherstep`, with a peak speed of 1 / (1 - ramp) instead of 1.875 (input clipped)."""
+    x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+    peak = 1.0 / (1.0 - ramp)
+
+    def rise(u: np.ndarray) -> np.ndarray:
+        v = np.clip(u / ramp, 0.0, 1.0)
+        return peak * ramp * (v**3 - 0.5 * v**4) + peak * np.maximum(u - ramp, 0.0)
+
+    return np.where(x <= 0.5, rise(x), 1.0 - rise(1.0 - x))
+
+
+def quintic_hermite(t: np.ndarray, t0: float, t1: float, start: tuple[float, float, float],
+                    end: tuple[float, float, float]) -> np.ndarray:
+    """The quintic through (position, velocity, acceleration) ``start`` at t0 and ``end`` at t1,
+    evaluated at ``t`` (clipped to [t0, t1])."""
+    span = t1 - t0
+    u = np.clip((np.asarray(t, dtype=float) - t0) / span, 0.0, 1.0)
+    (p0, v0, a0), (p1, v1, a1) = start, end
+    v0, v1, a0, a1 = v0 * span, v1 * span, a0 * span**2, a1 * span**2
+    c3 = 10 * (p1 - p0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
+    c4 = -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
+    c5 = 6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
+    return p0 + v0 * u + 0.5 * a0 * u**2 + c3 * u**3 + c4 * u**4 + c5 * u**5
+
+
 def window(t: np.ndarray, t_on: float, t_off: float, ramp_s: float) -> np.ndarray:
     """1 between t_on + ramp and t_off - ramp, 0 outside [t_on, t_off], smooth ramps in between."""
     return smootherstep((t - t_on) / ramp_s) * smootherstep((t_off - t) / ramp_s)
@@ -81,11 +131,13 @@ def window(t: np.ndarray, t_on: float, t_off: float, ramp_s: float) -> np.ndarra
 
 def rot_zy(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotations Rz(yaw) @ Ry(pitch); positive pitch tips the x axis (toes) down."""
+    yaw, pitch = np.broadcast_arrays(np.asarray(yaw, dtype=float), np.asarray(pitch, dtype=float))
     cz, sz, cy, sy = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-    zero = np.zeros_like(cz)
-    return np.stack([np.stack([cz * cy, -sz, cz * sy], -1),
-                     np.stack([sz * cy, cz, sz * sy], -1),
-                     np.stack([-sy, zero, cy], -1)], -2)
+    out = np.zeros(yaw.shape + (3, 3))  # filled in place: stacking nine arrays costs more
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = cz * cy, -sz, cz * sy
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = sz * cy, cz, sz * sy
+    out[..., 2, 0], out[..., 2, 2] = -sy, cy
+    return out
 
 
 def heading_axes(yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,8 +192,8 @@ class BodyInputs:
 def pelvis_rotations(ypr: np.ndarray) -> np.ndarray:
     """(T, 3, 3) pelvis rotations Rz(yaw) @ Ry(pitch) @ Rx(roll) from (T, 3) angles."""
     c, s = np.cos(ypr[:, 2]), np.sin(ypr[:, 2])
-    one, zero = np.ones_like(c), np.zeros_like(c)
-    rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, c, -s], -1), np.stack([zero, s, c], -1)], -2)
+    rx = np.zeros(c.shape + (3, 3))
+    rx[:, 0, 0], rx[:, 1, 1], rx[:, 1, 2], rx[:, 2, 1], rx[:, 2, 2] = 1.0, c, -s, s, c
     return rot_zy(ypr[:, 0], ypr[:, 1]) @ rx
 
 

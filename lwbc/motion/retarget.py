@@ -10,14 +10,16 @@ Cost (the paper's appendix, with per-target weights):
     sum_t  sum_k w_k ||x_k(q_t) - x*_k,t||^2                       positions (10 targets)
          + sum_k w_ori,k ||W_k,t log(R_k(q_t) R*_k,t^T)||^2         orientations (6 targets)
          + w_smooth sum_t ||q_{t+1} (-) q_t||^2                      smoothness
+         + w_accel sum_t ||d_{t+1} - d_t||^2, d_t = q_{t+1} (-) q_t   acceleration (low-pass)
 
 W is the identity except on the hands, where it down-weights the twist about the forearm when the
 human arm is straight (the twist is unobservable then). Each LM step solves
 
-    (J^T J + lambda I + w_smooth S^T S) dq = -(J^T f + w_smooth S^T d)
+    (J^T J + lambda I + w_smooth S1^T S1 + w_accel S2^T S2) dq = -(J^T f + w_smooth S1^T d + w_accel S2^T a)
 
-where J^T J is block-diagonal (one nv x nv block per frame) and S^T S couples neighbouring frames
-only through -I blocks, so the system is banded with half-bandwidth nv and is solved with
+where J^T J is block-diagonal (one nv x nv block per frame) and the difference terms couple frames
+up to two apart only through multiples of I, so the system is banded with half-bandwidth 2 nv and
+is solved with
 ``scipy.linalg.solveh_banded`` (a banded Cholesky, see :mod:`lwbc.motion.lm`), never densely.
 Joint angles are clipped to their limits after each step, and joints already pressed against a
 limit by the gradient are held fixed for the step (otherwise the clipped step disagrees with the
@@ -49,6 +51,7 @@ from lwbc.motion.scaling import (
     ORI_TARGETS, POS_TARGETS, RetargetTargets, make_targets, measure_robot_skeleton, resample,
 )
 from lwbc.motion.skeleton import HumanMotion
+from lwbc.motion.warmstart import max_joint_step, sequential_guess
 from lwbc.robot.g1 import build_g1_spec, make_g1_cfg
 from lwbc.robot.joints import KEYPOINT_NAMES
 
@@ -69,13 +72,13 @@ class RetargetCfg:
     """Output frame rate; the human motion is resampled to it (cubic spline) before solving."""
     w_keypoint: float = 1.0
     """Weight of the 7 tracked keypoints' position residuals."""
-    w_pelvis: float = 1.0
+    w_pelvis: float = 10.0
     """Weight of the pelvis origin's position residual."""
     w_knee: float = 0.5
     """Weight of the knees' position residuals (they fix the leg plane the feet alone leave free)."""
-    w_ori_pelvis: float = 0.05
+    w_ori_pelvis: float = 1.0
     """w_ori of the pelvis orientation (rad^-2 relative to m^-2 of the positions)."""
-    w_ori_torso: float = 0.05
+    w_ori_torso: float = 1.0
     """w_ori of the torso orientation."""
     w_ori_foot: float = 0.1
     """w_ori of each foot (heading, pitch, and no roll so stance feet lie flat)."""
@@ -83,6 +86,13 @@ class RetargetCfg:
     """w_ori of each hand (forearm direction and, for bent arms, the twist)."""
     w_smooth: float = 0.02
     """Weight of the first-difference smoothness term between consecutive frames."""
+    w_accel: float = 0.0
+    """Weight of the second-difference term: a low-pass on the solution (about 8 Hz at 50 fps)
+    that keeps frame-to-frame jitter of the residual errors out of the accelerations, which the
+    ZMP and the torques of a tracking policy see amplified by fps^2."""
+    max_joint_step_rad: float = 0.12
+    """A joint moving more than this between two frames (6 rad/s at 50 fps) after the solve marks a
+    possible branch flip; the clip is solved again from a frame-by-frame warm start."""
     max_iterations: int = 12
     """LM iterations at most (each one Jacobian evaluation)."""
     rel_tol: float = 1e-3
@@ -106,7 +116,7 @@ class RetargetCfg:
         if not self.fps > 0:
             raise LwbcError(f"fps must be positive, got {self.fps}")
         weights = [self.w_keypoint, self.w_pelvis, self.w_knee, self.w_ori_pelvis, self.w_ori_torso,
-                   self.w_ori_foot, self.w_ori_hand, self.w_smooth]
+                   self.w_ori_foot, self.w_ori_hand, self.w_smooth, self.w_accel]
         if min(weights) < 0:
             raise LwbcError("retargeting weights must be non-negative")
         if self.max_iterations < 1:
@@ -236,6 +246,12 @@ class G1Retargeter:
         rot = site_mat[:, self.ori_sites].reshape(num, -1, 3, 3)
         return Kinematics(site_pos[:, self.pos_sites], rot, jacp, jacr, points)
 
+    def _pos_weight(self, targets: RetargetTargets) -> np.ndarray:
+        """sqrt(g w_k): (T, P) or (1, P), g the per-frame gain."""
+        if targets.pos_gain is None:
+            return self.sqrt_w_pos[None]
+        return self.sqrt_w_pos[None] * np.sqrt(targets.pos_gain)
+
     def _ori_weight(self, targets: RetargetTargets) -> np.ndarray:
         """sqrt(g w_ori) (I - (1 - c) a a^T): (T, O, 3, 3), g the per-frame gain."""
         a = targets.twist_axis_w
@@ -245,7 +261,7 @@ class G1Retargeter:
 
     def residuals(self, kin: Kinematics, targets: RetargetTargets) -> tuple[np.ndarray, np.ndarray]:
         """Weighted data residuals (T, 3P + 3O) and the raw orientation log errors (T, O, 3)."""
-        f_pos = self.sqrt_w_pos[None, :, None] * (kin.pos_w - targets.pos_w)
+        f_pos = self._pos_weight(targets)[..., None] * (kin.pos_w - targets.pos_w)
         err = so3_log(kin.rot_w @ np.swapaxes(targets.rot_w, -1, -2))
         f_ori = (self._ori_weight(targets) @ err[..., None])[..., 0]
         num = f_pos.shape[0]
@@ -254,13 +270,15 @@ class G1Retargeter:
     def data_jacobian(self, kin: Kinematics, targets: RetargetTargets, err: np.ndarray) -> np.ndarray:
         """Jacobian (T, 3P + 3O, nv) of :meth:`residuals` with respect to tangent steps."""
         num = kin.pos_w.shape[0]
-        j_pos = self.sqrt_w_pos[None, :, None, None] * kin.jacp
+        j_pos = self._pos_weight(targets)[..., None, None] * kin.jacp
         j_ori = self._ori_weight(targets) @ so3_left_jacobian_inv(err) @ kin.jacr
         return np.concatenate([j_pos.reshape(num, -1, self.nv), j_ori.reshape(num, -1, self.nv)], axis=1)
 
     def cost(self, f_data: np.ndarray, qpos: np.ndarray) -> float:
         """Total objective: data residuals plus the smoothness term."""
-        return float(np.sum(f_data**2) + self.cfg.w_smooth * np.sum(difference_qpos(qpos) ** 2))
+        diff = difference_qpos(qpos)
+        return float(np.sum(f_data**2) + self.cfg.w_smooth * np.sum(diff**2)
+                     + self.cfg.w_accel * np.sum(np.diff(diff, axis=0) ** 2))
 
     def project(self, qpos: np.ndarray) -> np.ndarray:
         """Clip joint angles into their limits (in place) and return ``qpos``."""
@@ -296,7 +314,7 @@ class G1Retargeter:
         f, err = self.residuals(kin, targets)
         cost0 = cost = self.cost(f, qpos)
         lam, iterations, rejected = cfg.lambda_init, 0, 0
-        normal = SmoothedNormalSolver(qpos.shape[0], self.nv, cfg.w_smooth)
+        normal = SmoothedNormalSolver(qpos.shape[0], self.nv, cfg.w_smooth, cfg.w_accel)
         for _ in range(cfg.max_iterations):
             jac = self.data_jacobian(kin, targets, err)
             jtj = np.swapaxes(jac, 1, 2) @ jac
@@ -304,6 +322,10 @@ class G1Retargeter:
             diff = difference_qpos(qpos)
             grad[:-1] -= cfg.w_smooth * diff
             grad[1:] += cfg.w_smooth * diff
+            accel = cfg.w_accel * np.diff(diff, axis=0)
+            grad[:-2] += accel
+            grad[1:-1] -= 2.0 * accel
+            grad[2:] += accel
             fixed = self.pressed_limits(qpos, grad)
             accepted = False
             while lam <= cfg.lambda_max:
@@ -346,6 +368,12 @@ class G1Retargeter:
         targets = make_targets(joints_w, self.skeleton, where, self.cfg.fps,
                                self.cfg.floor_window_s, self.cfg.floor_smooth_s)
         qpos, info = self.solve(targets)
+        if max_joint_step(qpos) > self.cfg.max_joint_step_rad:
+            # a branch flip (see lwbc.motion.warmstart): solve again from a frame-by-frame guess
+            again, info_again = self.solve(targets, sequential_guess(self, targets))
+            # kept only if it removes most of the jump: a fast clip (a run) jumps for other reasons
+            if max_joint_step(again) < 0.5 * max_joint_step(qpos):
+                qpos, info = again, {**info_again, "warm_start": "sequential"}
         # The solved feet may dip a few millimetres below the floor (toe or heel of a pitched foot);
         # lifting the base by exactly the depth of penetration removes it without touching the joints.
         low = self.kinematics(qpos, feet=True).foot_low_z

@@ -43,6 +43,7 @@ from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d, minimum_filter1d
 
 from lwbc.errors import LwbcError
+from lwbc.motion.footlock import lock_stance_feet
 from lwbc.motion.skeleton import JOINT_INDEX
 
 SIDES: tuple[str, ...] = ("left", "right")
@@ -64,6 +65,16 @@ STANDING_TILT_RAD = 0.17
 
 FOOT_ORI_FULL_M, FOOT_ORI_FADE_M = 0.02, 0.10
 """Foot orientation keeps its full weight up to 2 cm above the floor, fading to 10 % at 10 cm."""
+
+STANCE_FOOT_GAIN = 16.0
+"""Position weight factor of a standing foot: a planted foot must stay exactly where it is, on
+the floor, so the solver puts the unavoidable compromise into the pelvis and knees instead."""
+
+LOCK_SPEED_M_PER_S, LOCK_HEIGHT_M = 0.15, 0.025
+"""A standing target foot slower than this and this close to the floor is held still."""
+
+STANCE_SMOOTH_S = 0.03
+"""Gaussian smoothing (standard deviation) of the stance-foot weight over time."""
 
 MIN_BONE_M = 0.02
 """A human segment shorter than this cannot be scaled (a broken or collapsed skeleton)."""
@@ -144,6 +155,8 @@ class RetargetTargets:
     """(T, 2) left/right target foot is slow and flat (a stance foot of the source motion)."""
     ground_lift_m: np.ndarray
     """(T,) largest extra lift given to a single foot target to keep it out of the floor."""
+    pos_gain: np.ndarray | None = None
+    """(T, len(POS_TARGETS)) per-frame factor on each position weight (None: all 1)."""
 
     @property
     def num_frames(self) -> int:
@@ -311,10 +324,11 @@ def ground_offsets(sole_z: np.ndarray, low_z: np.ndarray, standing: np.ndarray, 
                    window_s: float = 1.0, smooth_s: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame vertical offsets of the whole body and per-foot lifts keeping soles out of the floor.
 
-    ``sole_z`` (T, 2) is each foot keypoint's target height, ``low_z`` (T, 2) the lowest target
-    point of each foot (toe or heel when pitched) and ``standing`` (T, 2) marks feet that are slow
-    and flat. The floor is the sliding-window minimum of the standing feet's soles, carried over
-    to frames with no standing foot nearby and Gaussian-smoothed. Returns (offset_m (T,),
+    ``sole_z`` (T, 2) is the height at which each foot's flat sole would rest (its keypoint
+    target plus the keypoint's depth below the sole), ``low_z`` (T, 2) the lowest target point of
+    each foot (toe or heel when pitched) and ``standing`` (T, 2) marks feet that are slow and
+    flat. The floor is the sliding-window minimum of the standing feet's soles, carried over to
+    frames with no standing foot nearby and Gaussian-smoothed. Returns (offset_m (T,),
     lift_m (T, 2)) with ``low_z + offset_m[:, None] + lift_m >= 0`` everywhere.
     """
     candidate = np.where(standing, sole_z, np.inf).min(axis=1)
@@ -380,7 +394,10 @@ def make_targets(joints_w: np.ndarray, robot: RobotSkeleton, where: str, fps: fl
     speed = np.linalg.norm(np.gradient(pos_w[:, feet, :2], axis=0), axis=-1) * fps
     tilt = np.stack([np.arccos(np.clip(rot[f"{s}_foot"][:, 2, 2], -1.0, 1.0)) for s in SIDES], axis=1)
     standing = (speed < STANDING_SPEED_M_PER_S) & (tilt < STANDING_TILT_RAD)
-    offset, lift = ground_offsets(pos_w[:, feet, 2], low_z, standing, fps, floor_window_s, floor_smooth_s)
+    # the G1's foot keypoint sits a little below its flat sole (the capsules' bottom)
+    sole_depth = robot.sole_points_f[:, :, 2].mean(axis=1) - robot.sole_f[:, 2]
+    offset, lift = ground_offsets(pos_w[:, feet, 2] + sole_depth, low_z, standing, fps, floor_window_s,
+                                  floor_smooth_s)
     pos_w[..., 2] += offset[:, None]
     # A toe-off or heel strike can dip the robot's (unscaled, relatively long) foot below the
     # floor; raising only that foot lets the leg absorb it instead of lifting the whole body.
@@ -389,11 +406,26 @@ def make_targets(joints_w: np.ndarray, robot: RobotSkeleton, where: str, fps: fl
     # the G1's ankle range, and insisting on it would bend the whole leg away from its targets.
     gain = np.ones((pos_w.shape[0], len(ORI_TARGETS)))
     clearance = low_z + offset[:, None] + lift
+    # A foot whose human ankle stands still and whose target is on the floor is planted: its target
+    # holds still (foot locking). The human's ankle decides, not the target: the scaled chain's
+    # end moves when the pelvis moves over a still foot, which is what locking removes.
+    human_speed = np.stack([np.linalg.norm(np.gradient(j(f"{s}_ankle")[:, :2], axis=0), axis=-1) * fps * scale.root
+                            for s in SIDES], axis=1)
+    planted = (human_speed < LOCK_SPEED_M_PER_S) & (clearance < LOCK_HEIGHT_M)
+    for i, f in enumerate(feet):
+        pos_w[:, f, :2] = lock_stance_feet(pos_w[:, f, :2], planted[:, i])
     for i, s in enumerate(SIDES):
         gain[:, ORI_TARGETS.index(f"{s}_foot")] = np.clip(
             1.0 - (clearance[:, i] - FOOT_ORI_FULL_M) / (FOOT_ORI_FADE_M - FOOT_ORI_FULL_M), 0.1, 1.0)
+    # The stance weight fades with the target foot's speed, tilt and height, and is smoothed in time:
+    # a weight that switched between frames would jolt the solution (acceleration spikes).
+    planted = (np.clip(1.0 - speed / STANDING_SPEED_M_PER_S, 0.0, 1.0) * np.clip(1.0 - tilt / STANDING_TILT_RAD, 0.0, 1.0)
+               * np.clip(1.0 - clearance / FOOT_ORI_FULL_M, 0.0, 1.0))
+    planted = gaussian_filter1d(planted, sigma=STANCE_SMOOTH_S * fps, axis=0, mode="nearest")
+    pos_gain = np.ones(pos_w.shape[:2])
+    pos_gain[:, feet] = 1.0 + (STANCE_FOOT_GAIN - 1.0) * planted
     return RetargetTargets(
-        pos_w=pos_w, rot_w=np.stack([rot[n] for n in ORI_TARGETS], axis=1), ori_gain=gain,
+        pos_w=pos_w, rot_w=np.stack([rot[n] for n in ORI_TARGETS], axis=1), ori_gain=gain, pos_gain=pos_gain,
         twist_axis_w=np.stack([twist_axis[n] for n in ORI_TARGETS], axis=1),
         twist_weight=np.stack([twist_w[n] for n in ORI_TARGETS], axis=1),
         scale=scale, ground_offset_m=offset, standing=standing, ground_lift_m=lift.max(axis=1),

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
-from lwbc.motion.skeleton import DIFFICULTIES, JOINT_INDEX, HumanMotion
+from lwbc.motion.skeleton import DIFFICULTIES, JOINT_INDEX, SMPL_PARENTS, HumanMotion
 
 HARD_ROOT_SPEED_M_PER_S = 1.2
 """A clip whose mean horizontal pelvis speed exceeds this is 'hard' (running, fast walking)."""
@@ -31,6 +31,12 @@ FLOOR_WINDOW_S = 1.0
 LEG_LENGTH_RANGE_M = (0.4, 1.4)
 """Hip-knee-ankle length a human can have; outside it the unit scale is wrong."""
 MAX_PELVIS_SPEED_M_PER_S = 12.0
+BLEND_IN_FACTOR = 1.5
+"""A leading frame whose bones turn this many times faster than the clip's 95th percentile is a blend-in."""
+BLEND_IN_MAX_S = 1.0
+"""Longest blend-in trimmed."""
+BLEND_IN_MIN_RAD_PER_S = 2.0
+"""Floor of the reference rate, so a nearly still clip's small start is not mistaken for a blend-in."""
 """Above a sprinter's peak: a faster pelvis step between two frames is a capture artefact."""
 
 _FOOT_JOINTS = [JOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
@@ -222,6 +228,32 @@ def interpolate_polyline(points: np.ndarray, fractions: Iterable[float]) -> np.n
         t = np.clip(t, 0.0, 1.0)[:, None]
         out.append(points[rows, idx] * (1 - t) + points[rows, idx + 1] * t)
     return np.stack(out, axis=1)
+
+
+def bone_turn_rate(joints_w: np.ndarray, fps: float) -> np.ndarray:
+    """(T-1,) fastest bone rotation between consecutive frames (rad/s): the largest angle any
+    parent-to-child bone of the canonical skeleton turns through, times the frame rate."""
+    bones = [(c, p) for c, p in enumerate(SMPL_PARENTS) if p >= 0]
+    vec = np.stack([joints_w[:, c] - joints_w[:, p] for c, p in bones], axis=1)
+    vec /= np.maximum(np.linalg.norm(vec, axis=-1, keepdims=True), 1e-12)
+    cos = np.clip(np.sum(vec[1:] * vec[:-1], axis=-1), -1.0, 1.0)
+    return np.arccos(cos).max(axis=1) * fps
+
+
+def leading_blend_frames(joints_w: np.ndarray, fps: float, factor: float = BLEND_IN_FACTOR,
+                         max_s: float = BLEND_IN_MAX_S) -> int:
+    """How many leading frames are a blend-in from a reference pose (Daz-converted CMU clips
+    swing from their T-pose into the first captured pose over a few frames): frames whose fastest
+    bone turns more than ``factor`` times faster than the 95th percentile of the clip after its
+    first half second. At most ``max_s`` seconds go; a clip too short to judge keeps every frame.
+    """
+    rate = bone_turn_rate(joints_w, fps)
+    settle = int(round(0.5 * fps))
+    if rate.size <= settle + 2:
+        return 0
+    limit = factor * max(float(np.percentile(rate[settle:], 95)), BLEND_IN_MIN_RAD_PER_S)
+    fast = rate[:min(int(round(max_s * fps)), rate.size - 2)] > limit
+    return int(np.argmin(fast)) if not fast.all() else int(fast.size)
 
 
 def leading_artefact_frames(pelvis_m: np.ndarray, fps: float) -> int:

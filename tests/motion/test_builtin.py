@@ -7,13 +7,14 @@ import time
 
 import numpy as np
 import pytest
-from scipy.spatial import ConvexHull, QhullError
 
 from lwbc.errors import LwbcError
-from lwbc.motion.builtin import builtin_mirror_pairs, builtin_motion_names, builtin_motions
+from lwbc.motion.balance import body_zmp
+from lwbc.motion.builtin import GENERATOR_VERSION, builtin_mirror_pairs, builtin_motion_names, builtin_motions
+from lwbc.motion.check import polygon_margin
 from lwbc.motion.gait import make_gait_cfg
 from lwbc.motion.procedural import (
-    ANKLE_HEIGHT_M, FOREARM_M, SHIN_M, THIGH_M, UPPER_ARM_M, sole_points_w,
+    ANKLE_HEIGHT_M, FOREARM_M, GRAVITY_MPS2, SHIN_M, THIGH_M, UPPER_ARM_M, sole_points_w,
 )
 from lwbc.motion.skeleton import JOINT_INDEX as J
 from lwbc.motion.skeleton import SMPL_PARENTS, HumanMotion, mirror_human_joints
@@ -111,7 +112,7 @@ def test_durations_and_frame_rate(lib: dict[str, HumanMotion]) -> None:
 def test_provenance(lib: dict[str, HumanMotion]) -> None:
     """The library header must say where each clip came from."""
     for m in lib.values():
-        assert m.source["loader"] == "builtin" and m.source["generator_version"] == 1
+        assert m.source["loader"] == "builtin" and m.source["generator_version"] == GENERATOR_VERSION == 2
 
 
 def test_deterministic(lib: dict[str, HumanMotion]) -> None:
@@ -218,25 +219,23 @@ def test_smooth_no_velocity_jumps(lib: dict[str, HumanMotion], lib_fine: dict[st
 
 @pytest.mark.parametrize("name", NAMES)
 def test_supported_body(lib: dict[str, HumanMotion], name: str) -> None:
-    """Only runs and jumps leave the ground; otherwise the pelvis stays over or near the support."""
-    j, soles = lib[name].joints_w, sole_points_w(lib[name].joints_w)
+    """Only runs and jumps leave the ground; whenever a foot is down the body's zero-moment point
+    (G1-like point masses) lies on the support (within 1 cm of the soles' heel-toe lines; within
+    3 cm in 95 % of the frames for the agile clips, whose take-offs and landings straddle frames).
+
+    (The pelvis itself is no balance criterion for a gait: in single support the centre of mass
+    sways past the stance foot while the ZMP stays on it.)"""
+    m = lib[name]
+    j, soles = m.joints_w, sole_points_w(m.joints_w)
     airborne = np.all(soles[..., 2] > CONTACT_M, axis=(1, 2))
     assert airborne.any() == (name in FLIGHT_MOTIONS)
-    if lib[name].difficulty == "hard":
-        return
-    limit = 0.03 if name in GESTURES else 0.17
-    for k in range(0, j.shape[0], 2):
-        pts = soles[k][soles[k][..., 2] < CONTACT_M][:, :2]
-        p = j[k, 0, :2]
-        try:
-            hull = ConvexHull(pts)
-            if np.all(hull.equations[:, :2] @ p + hull.equations[:, 2] <= 1e-9):
-                continue
-        except (QhullError, ValueError):
-            pass
-        ii, jj = np.triu_indices(len(pts), 1)
-        dist = _seg_dist(p, pts[ii], pts[jj]).min() if len(pts) > 1 else np.linalg.norm(p - pts[0])
-        assert dist < limit, f"pelvis {dist:.3f} m from the support at frame {k}"
+    zmp = body_zmp(j, 1.0 / m.fps)[0]
+    margins = np.array([polygon_margin(soles[k][soles[k][..., 2] < CONTACT_M][:, :2], zmp[k])
+                        for k in range(j.shape[0]) if not airborne[k]])
+    if m.difficulty == "hard":
+        assert np.mean(margins > -0.03) >= 0.95
+    else:
+        assert margins.min() > -0.01, f"ZMP {-margins.min():.3f} m off the support"
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -291,11 +290,14 @@ def test_mirror_pairs_cover_lateral_motions() -> None:
 
 @pytest.mark.parametrize(("name", "low", "high"), [
     ("walk_forward_slow", 0.5, 0.75), ("walk_forward", 0.95, 1.25), ("walk_forward_brisk", 1.35, 1.7),
-    ("walk_backward", 0.35, 0.7), ("run_forward", 2.4, 3.1), ("side_step_left", 0.3, 0.5),
+    ("walk_backward", 0.35, 0.7), ("run_forward", 1.6, 3.1), ("side_step_left", 0.3, 0.5),
     ("walk_then_stop", 0.95, 1.25),
 ])
 def test_locomotion_speed(lib: dict[str, HumanMotion], name: str, low: float, high: float) -> None:
-    """Cruising speeds match human walking/running so captions like 'slowly' mean something."""
+    """Cruising speeds match human walking/running so captions like 'slowly' mean something.
+
+    The run is a quick jog (1.75 m/s in the skeleton's units, 1.36 m/s for the G1): a faster run
+    swings the G1's knees past 8 rad/s."""
     assert low <= _speed(lib[name]) <= high
 
 
@@ -330,27 +332,33 @@ def test_turn_angles(lib: dict[str, HumanMotion], name: str, angle_deg: float) -
 
 @pytest.mark.parametrize("name", ["walk_forward_slow", "walk_forward", "walk_forward_brisk", "run_forward"])
 def test_gait_looks_human(lib: dict[str, HumanMotion], name: str) -> None:
-    """Arms swing against the legs, the pelvis bobs and sways a little, and the stance width is sane."""
+    """Arms swing against the legs, the pelvis sways with the steps and bobs a little.
+
+    The bob is smaller than a human's (from 3 mm): the G1's gait keeps the pelvis height nearly
+    constant (knees bent), which keeps the cart-table balance model, and the G1, accurate."""
     j = lib[name].joints_w
     cruise = slice(int(2.2 * FPS), int(4.4 * FPS))
     legs = j[cruise, J["left_ankle"], 0] - j[cruise, J["right_ankle"], 0]
     arms = j[cruise, J["left_wrist"], 0] - j[cruise, J["right_wrist"], 0]
     assert np.corrcoef(legs, arms)[0, 1] < -0.8
     bob = np.ptp(j[cruise, 0, 2])
-    assert 0.01 < bob < 0.07
+    assert 0.003 < bob < 0.07
+    # the body sways from foot to foot by less than half the stance width (the ankles' distance)
     sway = np.ptp(j[cruise, 0, 1])
-    assert 0.005 < sway < 0.08
+    width = np.median(np.abs(j[cruise, J["left_ankle"], 1] - j[cruise, J["right_ankle"], 1]))
+    assert 0.005 < sway < 0.5 * width
 
 
 def test_run_has_ballistic_flight_and_lean(lib: dict[str, HumanMotion]) -> None:
-    """Running has flight phases where the pelvis falls at g, and a slight forward torso lean."""
+    """Running has flight phases where the pelvis falls at g (the skeleton's g: 9.81 / G1_SCALE,
+    so the G1 falls at 9.81 after retargeting), and a slight forward torso lean."""
     for name in FLIGHT_MOTIONS:
         j = lib[name].joints_w
         air = np.all(sole_points_w(j)[..., 2] > CONTACT_M, axis=(1, 2))
         mid = air[:-2] & air[1:-1] & air[2:]
         assert mid.sum() >= 4
         acc_z = np.diff(j[:, 0, 2], 2) * FPS**2
-        assert np.allclose(acc_z[mid], -9.81, atol=0.3)
+        assert np.allclose(acc_z[mid], -GRAVITY_MPS2, atol=0.3)
     def lean(j: np.ndarray) -> np.ndarray:
         axis = j[:, J["neck"]] - j[:, J["pelvis"]]
         return np.degrees(np.arctan2(axis[:, 0], axis[:, 2]))

@@ -431,9 +431,11 @@ def test_cmu_141_16_at_true_fps_has_human_speeds(cmu: dict, cmu_dir: Path) -> No
 
 
 def test_cmu_real_file_parses_fast(cmu_dir: Path) -> None:
-    """The 450 kB 02_01 clip loads in well under a second."""
+    """The 450 kB 02_01 clip loads in well under a second (344 file frames less its T-pose frame
+    and the 3 frames of its blend-in from the T-pose)."""
     path = cmu_dir / "bvh" / "02_01.bvh"
     start = time.perf_counter()
     parse_bvh(path)
     motion = load_bvh(path)
-    assert time.perf_counter() - start < 0.5 and motion.num_frames == 343
+    assert time.perf_counter() - start < 0.5 and motion.num_frames == 340
+    assert motion.source["blend_in_frames"] == 3 and motion.source["first_frame"] == 4
