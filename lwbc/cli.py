@@ -98,6 +98,13 @@ def _replay(args: argparse.Namespace) -> int:
                       fps=args.fps, max_frames=args.max_frames, as_json=args.json)
 
 
+def _view(args: argparse.Namespace) -> int:
+    from lwbc.analysis.viewer import run_view
+
+    return run_view(path=args.path, policy=args.policy, text=args.text, host=args.host, port=args.port,
+                    seconds=args.seconds, as_json=args.json, start_s=args.time)
+
+
 def _training_report(args: argparse.Namespace) -> int:
     from lwbc.analysis.training_pages import run_training_report
 
@@ -278,6 +285,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-frames", type=int, default=None, help="render at most this many frames")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_replay)
+
+    p = sub.add_parser("view", help="web 3D viewer on localhost: a recorded rollout, or live text-driven play",
+                       description="Serve a web 3D viewer (viser) on localhost: FILE.mcap with a timeline, or "
+                                   "--policy CKPT --text '...' for live play.")
+    p.add_argument("path", nargs="?", default=None, help="rollout .mcap file (from lwbc run or lwbc eval)")
+    p.add_argument("--policy", default=None, help="[live] student checkpoint or shipped name: cvae, mlp")
+    p.add_argument("--text", default=None, help="[live] the first command (change it on the page)")
+    p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080)")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default: this machine only)")
+    p.add_argument("--time", type=float, default=0.0, help="[FILE] where the timeline starts (s)")
+    p.add_argument("--seconds", type=float, default=None, help="stop serving after this many seconds (default: "
+                   "until Ctrl-C)")
+    p.add_argument("--json", action="store_true", help="print one JSON object when the server stops")
+    p.set_defaults(handler=_view)
 
     p = sub.add_parser("training-report", help="write reports/teacher or reports/students from saved runs "
                        "and an `lwbc eval tracking` result folder; `progress`: a run's curve against CPU-hours "
