@@ -158,7 +158,13 @@ def _motion_build(args: argparse.Namespace) -> int:
 
     return run_motion_build(source=args.source, path=args.path, out=args.out, manifest=args.manifest,
                             num_dof=args.dof, fps=args.fps, as_json=args.json, clips=args.clips,
-                            max_clips=args.max_clips)
+                            max_clips=args.max_clips, strict=args.strict)
+
+
+def _motion_check(args: argparse.Namespace) -> int:
+    from lwbc.motion.checkrun import run_motion_check
+
+    return run_motion_check(lib=args.lib, as_json=args.json, plot_dir=args.plot)
 
 
 def _motion_info(args: argparse.Namespace) -> int:
@@ -384,8 +390,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--fps", type=float, default=None, help="[bvh] override the file's frame rate")
     b.add_argument("--clips", default=None, help="comma-separated clip names to build (default: all)")
     b.add_argument("--max-clips", type=int, default=None, help="build at most this many clips")
+    b.add_argument("--strict", action="store_true", help="leave out clips that fail the feasibility check")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(handler=_motion_build)
+    c = msub.add_parser("check", help="feasibility of each clip: ZMP vs support, joint speed and limits, foot float")
+    c.add_argument("lib", metavar="LIB", help="motion library file, or 'builtin'")
+    c.add_argument("--plot", default=None, metavar="DIR", help="write one PNG per clip into DIR")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(handler=_motion_check)
     i = msub.add_parser("info", help="print a motion library's clips")
     i.add_argument("path", help="motion library file")
     i.add_argument("--json", action="store_true", help="print one JSON object")

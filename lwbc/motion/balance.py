@@ -174,21 +174,27 @@ def plan_com(dt_s: float, zmp_ref: np.ndarray, omega2: np.ndarray, flight: np.nd
     return solveh_banded(ab, atb, lower=True)
 
 
-def balance_pelvis(b, holds: list, settle, iterations: int = 4, tol_m: float = 5e-4) -> dict:
+def _to_fine(t_c: np.ndarray, x: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """The plan (at ``t_c``) on the motion's grid ``t_s`` (a C2 cubic spline)."""
+    return CubicSpline(t_c, x, axis=0)(np.clip(t_s, t_c[0], t_c[-1]))
+
+
+def balance_pelvis(b, holds: list, settle, iterations: int = 3, tol_m: float = 5e-4) -> dict:
     """Replace the body's horizontal pelvis trajectory by one whose multi-body ZMP follows the
     plan's reference (at most ``iterations`` model corrections; fewer once a correction moves the
-    pelvis by less than ``tol_m``, or the model's ZMP is within ``tol_m`` of the reference). ``settle(body, z_nominal)`` sets a body's pelvis height from its
-    nominal height for its current horizontal path (reach limits, flight arcs); the iterations
-    run on a copy of the body at ``PLAN_RATE_HZ``, the body itself is settled once at the end.
+    pelvis by less than ``tol_m``, or the model's ZMP is within ``tol_m`` of the reference).
+    ``settle(body, z_nominal)`` sets a body's pelvis height from its nominal height for its
+    current horizontal path (reach limits, flight arcs). The corrections run on a copy of the
+    body at ``PLAN_RATE_HZ``; the body is settled before them, once between them and after them.
     Returns diagnostics."""
-    from lwbc.motion.procedural import assemble_joints
+    from lwbc.motion.procedural import assemble_joints, move_pelvis
 
     dt = 1.0 / PLAN_RATE_HZ
     t_c = np.minimum(np.arange(b.t_s[0], b.t_s[-1] + 1e-9, dt), b.t_s[-1])
     ref, flight = zmp_reference(t_c, holds)
     ok = ~flight & np.isfinite(ref).all(axis=1)
     z_fine = b.pelvis_pos_w[:, 2].copy()
-    err, done = np.inf, 0
+    err, done, joints, moved_from = np.inf, 0, None, None
     for done in range(iterations + 1):
         if done == 0:
             # the height depends on the horizontal path only through the legs' reach: it is
@@ -197,10 +203,13 @@ def balance_pelvis(b, holds: list, settle, iterations: int = 4, tol_m: float = 5
             settle(b, z_fine)
             coarse = b.resample(t_c)
         elif done == 2:
-            b.pelvis_pos_w[:, :2] = CubicSpline(t_c, coarse.pelvis_pos_w[:, :2], axis=0)(np.clip(b.t_s, t_c[0], t_c[-1]))
+            b.pelvis_pos_w[:, :2] = _to_fine(t_c, coarse.pelvis_pos_w[:, :2], b.t_s)
             settle(b, z_fine)
             coarse.pelvis_pos_w[:, 2] = np.interp(t_c, b.t_s, b.pelvis_pos_w[:, 2])
-        zmp, com, com_acc_z = body_zmp(assemble_joints(coarse), dt)
+        # only the pelvis moves between evaluations: the upper body follows it, the legs are re-solved
+        joints = assemble_joints(coarse) if joints is None else move_pelvis(joints, coarse, moved_from)
+        moved_from = coarse.pelvis_pos_w.copy()
+        zmp, com, com_acc_z = body_zmp(joints, dt)
         err = float(np.abs(zmp - ref)[ok].max()) if ok.any() else 0.0
         if done == iterations or err < tol_m:
             break
@@ -216,7 +225,7 @@ def balance_pelvis(b, holds: list, settle, iterations: int = 4, tol_m: float = 5
         coarse.pelvis_pos_w[:, :2] = x_new
         if change < tol_m:
             break
-    b.pelvis_pos_w[:, :2] = CubicSpline(t_c, coarse.pelvis_pos_w[:, :2], axis=0)(np.clip(b.t_s, t_c[0], t_c[-1]))
+    b.pelvis_pos_w[:, :2] = _to_fine(t_c, coarse.pelvis_pos_w[:, :2], b.t_s)
     settle(b, z_fine)
     return {"max_zmp_err_m": err, "iterations": done}
 

@@ -2,11 +2,14 @@
 
 A clip that fails to load or to retarget is reported with its name and skipped; the library is
 still written from the others (exit status 0, failures listed on stderr and in the JSON).
-Only when no clip at all survives is nothing written (exit status 2).
+Only when no clip at all survives is nothing written (exit status 2). Every clip is checked for
+feasibility (:mod:`lwbc.motion.check`): the report is stored with the clip in the library
+header, each infeasible clip is named on stderr, and ``--strict`` leaves infeasible clips out.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -129,14 +132,20 @@ def retarget_motions(motions: Iterable[HumanMotion], retargeter: G1Retargeter,
 
 
 def build_motion_library(motions: Iterable[HumanMotion], cfg: RetargetCfg | None = None,
-                         build_config: dict | None = None,
-                         progress: bool = True) -> tuple[MotionLibrary | None, list[Failure]]:
-    """Retarget motions into a :class:`MotionLibrary` (None when every clip failed)."""
+                         build_config: dict | None = None, progress: bool = True,
+                         check: bool = True) -> tuple[MotionLibrary | None, list[Failure]]:
+    """Retarget motions into a :class:`MotionLibrary` (None when every clip failed); with
+    ``check`` each clip carries its feasibility report (:mod:`lwbc.motion.check`)."""
     cfg = cfg or make_retarget_cfg()
     retargeter = G1Retargeter(cfg)
     clips, failures = retarget_motions(motions, retargeter, progress)
     if not clips:
         return None, failures
+    if check:
+        from lwbc.motion.check import FeasibilityChecker
+
+        checker = FeasibilityChecker(cfg.num_dof)
+        clips = [dataclasses.replace(c, check=checker.check_clip(c)) for c in clips]
     config = {"retarget": asdict(cfg), **(build_config or {})}
     return MotionLibrary(num_dof=cfg.num_dof, joint_names=retargeter.joint_names, keypoint_names=KEYPOINT_NAMES,
                          fps=cfg.fps, clips=tuple(clips), build_config=config), failures
@@ -149,15 +158,17 @@ def _frame_weighted(clips: Sequence[MotionClip], key: str) -> float:
 
 def run_motion_build(source: str, path: str | None, out: str, manifest: str | None = None, num_dof: int = 27,
                      fps: float | None = None, as_json: bool = False, clips: str | None = None,
-                     max_clips: int | None = None) -> int:
-    """Entry point of ``lwbc motion build``."""
+                     max_clips: int | None = None, strict: bool = False) -> int:
+    """Entry point of ``lwbc motion build``: every clip is checked for feasibility (the report goes
+    into the library header, one line per infeasible clip to stderr); ``strict`` leaves the
+    infeasible clips out."""
     from lwbc import __version__ as lwbc_version
     from lwbc.cli import print_json
 
     motions, failures = load_source(source, path, manifest, fps)
     motions = select_motions(motions, clips, max_clips)
     start = time.perf_counter()
-    config = {"source": source, "path": path, "manifest": manifest, "fps_override": fps,
+    config = {"source": source, "path": path, "manifest": manifest, "fps_override": fps, "strict": strict,
               "lwbc_version": lwbc_version, "load_failures": [f.as_dict() for f in failures]}
     library, retarget_failures = build_motion_library(motions, make_retarget_cfg(num_dof), config)
     failures += retarget_failures
@@ -167,6 +178,20 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
     if library is None:
         raise LwbcError(f"no clip could be retargeted ({len(failures)} failures; first: "
                         f"{failures[0].clip}: {failures[0].error})" if failures else "the source holds no motions")
+    trimmed = [{"clip": c.name, "blend_in_frames": int(c.source["blend_in_frames"])}
+               for c in library.clips if c.source.get("blend_in_frames")]
+    for t in trimmed:
+        print(f"lwbc: {t['clip']}: trimmed {t['blend_in_frames']} blend-in frames after the T-pose", file=sys.stderr)
+    infeasible = [{"clip": c.name, "failed": c.check["failed"]} for c in library.clips if not c.check["feasible"]]
+    for bad in infeasible:
+        action = "left out" if strict else "kept"
+        print(f"lwbc: infeasible {bad['clip']} ({action}): {'; '.join(bad['failed'])}", file=sys.stderr)
+    if strict and infeasible:
+        kept = tuple(c for c in library.clips if c.check["feasible"])
+        if not kept:
+            raise LwbcError(f"--strict: none of the {len(library)} clips is feasible (first: "
+                            f"{infeasible[0]['clip']}: {'; '.join(infeasible[0]['failed'])})")
+        library = dataclasses.replace(library, clips=kept)
     written = library.save(out)
     frames = sum(c.num_frames for c in library.clips)
     summary = {
@@ -176,26 +201,35 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
         "max_keypoint_err_m": max(c.stats["max_keypoint_err_m"] for c in library.clips),
         "joint_limit_violations": sum(c.stats["joint_limit_violations"] for c in library.clips),
         "frames_per_s": frames / wall_s, "wall_s": wall_s, "failures": [f.as_dict() for f in failures],
+        "num_infeasible": len(infeasible), "infeasible": infeasible, "strict": strict,
+        "left_out": [b["clip"] for b in infeasible] if strict else [], "blend_in_trimmed": trimmed,
     }
     if as_json:
         print_json(summary)
     else:
         print(f"wrote {written}: {summary['num_clips']} clips, {frames} frames ({summary['duration_s']:.1f} s), "
               f"mean keypoint error {summary['mean_keypoint_err_m'] * 100:.2f} cm, "
-              f"{len(failures)} skipped")
+              f"{len(failures)} skipped, {len(infeasible)} infeasible" + (" (left out)" if strict else ""))
     return 0
 
 
 def library_table(library: MotionLibrary, caption_chars: int = 60) -> str:
-    """One row per clip: name, frames, duration, difficulty, mean keypoint error, captions."""
+    """One row per clip: name, frames, duration, difficulty, mean keypoint error, verdict, captions."""
     import pandas as pd
 
     rows = [{"clip": c.name, "frames": c.num_frames, "duration_s": round(c.duration_s, 2),
              "difficulty": c.difficulty,
              "mean_kp_err_cm": round(100.0 * c.stats.get("mean_keypoint_err_m", float("nan")), 2),
-             "captions": " | ".join(c.captions)[:caption_chars]} for c in library.clips]
-    return pd.DataFrame(rows, columns=["clip", "frames", "duration_s", "difficulty", "mean_kp_err_cm",
+             "verdict": verdict(c), "captions": " | ".join(c.captions)[:caption_chars]} for c in library.clips]
+    return pd.DataFrame(rows, columns=["clip", "frames", "duration_s", "difficulty", "mean_kp_err_cm", "verdict",
                                        "captions"]).to_string(index=False)
+
+
+def verdict(clip: MotionClip) -> str:
+    """"feasible", "infeasible", or "unchecked" (a library built before the check existed)."""
+    if "feasible" not in clip.check:
+        return "unchecked"
+    return "feasible" if clip.check["feasible"] else "infeasible"
 
 
 def run_motion_info(path: str, as_json: bool = False) -> int:
@@ -211,7 +245,8 @@ def run_motion_info(path: str, as_json: bool = False) -> int:
             "duration_s": duration,
             "clips": [{"name": c.name, "num_frames": c.num_frames, "duration_s": c.duration_s,
                        "captions": list(c.captions), "difficulty": c.difficulty,
-                       "mean_keypoint_err_m": c.stats.get("mean_keypoint_err_m")} for c in library.clips],
+                       "mean_keypoint_err_m": c.stats.get("mean_keypoint_err_m"), "verdict": verdict(c),
+                       "failed": c.check.get("failed", [])} for c in library.clips],
         })
         return 0
     print(f"{path}: motion library v{library.format_version}, {library.num_dof} DoF, {library.fps:g} fps, "

@@ -28,7 +28,7 @@ from lwbc.motion.procedural import (
 from lwbc.motion.skeleton import HumanMotion, mirror_human_joints
 
 GENERATOR_VERSION = 2
-FINE_RATE_HZ = 1000.0
+FINE_RATE_HZ = 500.0
 REST_HAND = np.array([0.0496, 0.075, -0.493])
 """Relaxed hand (wrist) position relative to the shoulder in the chest frame, y outward."""
 REST_POLE = np.array([-1.0, 0.4, -0.1])
@@ -167,7 +167,8 @@ def _side_step(t: np.ndarray) -> tuple[BodyInputs, Holds]:
 
 def _shuffle(t: np.ndarray) -> tuple[BodyInputs, Holds]:
     v = 0.35 * (window(t, 0.6, 3.2, 0.6) - window(t, 4.0, 6.6, 0.6))
-    return _locomotion(t, _path(t, v_lat=v), make_gait_cfg(0.40, 0.26, 0.04, WALK_HALF_WIDTH_M), [(0, 0.6, 3.2), (1, 4.0, 6.6)])
+    gait = make_gait_cfg(0.40, 0.26, 0.04, WALK_HALF_WIDTH_M)
+    return _locomotion(t, _path(t, v_lat=v), gait, [(0, 0.6, 3.2), (1, 4.0, 6.6)])
 
 
 def _turn(angle_rad: float, t_end: float) -> Build:

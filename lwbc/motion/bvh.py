@@ -38,8 +38,9 @@ from lwbc.errors import LwbcError
 from lwbc.motion.bvh_names import CENTIMETRE_M, CMU_SCALE_M, match_flavour
 from lwbc.motion.skeleton import JOINT_INDEX, SMPL_JOINT_NAMES, HumanMotion
 from lwbc.motion.sources import (
-    FailureCollector, LoadResult, align_to_canonical_frame, check_difficulty, check_leg_length, check_no_teleports,
-    ManifestEntry, interpolate_polyline, leading_artefact_frames, leading_blend_frames, read_manifest, verify_sha256, y_up_to_z_up,
+    FailureCollector, LoadResult, ManifestEntry, align_to_canonical_frame, check_difficulty, check_leg_length,
+    check_no_teleports, infer_difficulty, interpolate_polyline, leading_artefact_frames, leading_blend_frames,
+    read_manifest, verify_sha256, y_up_to_z_up,
 )
 
 SPINE_FRACTIONS = (0.23, 0.48, 0.60)
@@ -278,14 +279,17 @@ def _fps_from_frame_time(frame_time_s: float) -> float:
 
 
 def load_bvh(path: str | Path, *, fps: float | None = None, scale_m: float | None = None,
-             name: str | None = None, captions: tuple[str, ...] | list[str] = (), difficulty: str = "easy",
-             tpose_frame: bool | None = None) -> HumanMotion:
+             name: str | None = None, captions: tuple[str, ...] | list[str] = (),
+             difficulty: str | None = None, tpose_frame: bool | None = None) -> HumanMotion:
     """Load one BVH file as a canonical :class:`HumanMotion`.
 
     fps: the true frame rate (default: the header's). scale_m: metres per file unit (default:
     the flavour's, 0.01 for Daz-friendly files, 0.056444 for CMU units). tpose_frame: drop frame
     0 (default: the flavour's convention). Leading capture artefacts (held poses, pelvis
-    teleports) are dropped too; a teleport later in the clip is an error.
+    teleports) and a blend-in from the T-pose (:func:`lwbc.motion.sources.leading_blend_frames`)
+    are dropped too; a teleport later in the clip is an error. difficulty: easy or hard; None
+    infers it from the motion as the HumanML3D loader does
+    (:func:`~lwbc.motion.sources.infer_difficulty`).
     """
     path = Path(path)
     where = str(path)
@@ -293,7 +297,8 @@ def load_bvh(path: str | Path, *, fps: float | None = None, scale_m: float | Non
         raise LwbcError(f"{where}: fps must be positive, got {fps}")
     if scale_m is not None and not scale_m > 0:
         raise LwbcError(f"{where}: scale_m must be positive, got {scale_m}")
-    check_difficulty(difficulty, where)
+    if difficulty is not None:
+        check_difficulty(difficulty, where)
     clip = parse_bvh(path)
     flavour, roles = match_flavour(clip.skeleton, where)
     scale = flavour.scale_m if scale_m is None else float(scale_m)
@@ -313,9 +318,12 @@ def load_bvh(path: str | Path, *, fps: float | None = None, scale_m: float | Non
     joints, lines = joints[blend:], lines[blend:]
     check_no_teleports(joints[:, 0], rate, [f"{where}:{n}" for n in lines])
     joints = align_to_canonical_frame(joints, rate, where)
+    inferred = difficulty is None
+    difficulty = infer_difficulty(joints, rate) if inferred else difficulty
     source = {"loader": "bvh", "file": str(path), "flavour": flavour.name, "scale_m": scale,
               "header_fps": header_fps, "fps": rate, "tpose_dropped": bool(drop_tpose),
               "first_frame": int(drop_tpose) + skip + blend, "blend_in_frames": blend,
+              "difficulty_inferred": inferred,
               "num_file_frames": int(clip.frames.shape[0])}
     try:
         return HumanMotion(name=name or path.stem, joints_w=joints, fps=rate,

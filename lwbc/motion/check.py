@@ -224,6 +224,8 @@ class FeasibilityChecker:
             margin[t] = polygon_margin(soles[t][touching[t]][:, :2], zmp[t])
         supported = margin[~flight]
         inside = float(np.mean(supported > 0.0)) if supported.size else 1.0
+        # a supported frame whose floor force points down has no ZMP: it counts as outside
+        finite = supported[np.isfinite(supported)]
 
         joints = clip.joint_pos.astype(np.float64)
         speed = np.abs(np.diff(joints, axis=0)) * fps
@@ -253,7 +255,8 @@ class FeasibilityChecker:
             "clip": clip.name, "difficulty": clip.difficulty, "agile": agile, "num_frames": num,
             "flight_share": float(flight.mean()),
             "zmp_inside_share": inside,
-            "zmp_worst_margin_mm": float(1000.0 * np.min(supported)) if supported.size else None,
+            "zmp_worst_margin_mm": float(1000.0 * np.min(finite)) if finite.size else None,
+            "zmp_undefined_share": float(np.mean(~np.isfinite(supported))) if supported.size else 0.0,
             "peak_joint_speed_rad_per_s": float(speed.max()) if speed.size else 0.0,
             "peak_joint_speed_joint": self.joint_names[int(j_peak)],
             "peak_joint_speed_t_s": float((t_peak + 0.5) / fps),
@@ -261,7 +264,7 @@ class FeasibilityChecker:
             "limit_violations": violations,
             "stance_slide_mean_m_per_s": float(slide_m.mean()) if slide_m.size else 0.0,
             "stance_slide_max_m_per_s": float(slide_m.max()) if slide_m.size else 0.0,
-            "stance_float_max_mm": float(1000.0 * max(0.0, float_m.max()))if float_m.size else 0.0,
+            "stance_float_max_mm": float(1000.0 * max(0.0, float_m.max())) if float_m.size else 0.0,
             "planted_share": float(float_m.size / (2 * max(num - 1, 1))),
             "peak_keypoint_speed_m_per_s": float(kp_speed.max()),
             "start_keypoint_speed_m_per_s": float(kp_speed[:start].max()),
@@ -292,7 +295,8 @@ def verdict_failures(report: dict, cfg: CheckCfg) -> list[str]:
     """The thresholds a clip's report breaks, each named with its value (empty: feasible)."""
     out = []
     if report["zmp_inside_share"] < cfg.min_zmp_inside_share:
-        out.append(f"zmp inside support {100 * report['zmp_inside_share']:.1f} % < {100 * cfg.min_zmp_inside_share:g} %")
+        out.append(f"zmp inside support {100 * report['zmp_inside_share']:.1f} % "
+                   f"< {100 * cfg.min_zmp_inside_share:g} %")
     limit = joint_speed_limit(report, cfg)
     if report["peak_joint_speed_rad_per_s"] > limit:
         out.append(f"peak joint speed {report['peak_joint_speed_rad_per_s']:.1f} rad/s > {limit:g} "

@@ -5,7 +5,8 @@ Layout (numpy only, nothing pickled; ``np.load(..., allow_pickle=False)`` reads 
 - ``header``: a 0-d unicode array holding JSON: ``kind`` ("lwbc_motion_library"),
   ``format_version``, ``robot`` (``num_dof``, ``joint_names``, ``keypoint_names``), ``fps``,
   ``build_config`` (whatever made the file) and ``clips``: per clip ``name``, ``captions``,
-  ``difficulty``, ``source`` (provenance), ``stats`` (retargeting errors), ``start`` and
+  ``difficulty``, ``source`` (provenance), ``stats`` (retargeting errors), ``check`` (the
+  feasibility report of :mod:`lwbc.motion.check`, absent in older files), ``start`` and
   ``num_frames`` (its row range in the arrays below).
 - Frame arrays, all clips concatenated along axis 0 (float32): ``root_pos_w`` (N, 3),
   ``root_quat_wxyz`` (N, 4), ``root_lin_vel_w`` (N, 3), ``root_ang_vel_w`` (N, 3),
@@ -67,6 +68,9 @@ class MotionClip:
     """Provenance: loader, file, frame range, ..."""
     stats: dict = field(default_factory=dict)
     """Retargeting error statistics."""
+    check: dict = field(default_factory=dict)
+    """Feasibility report (:mod:`lwbc.motion.check`) made when the library was built; empty for
+    libraries built before it existed."""
 
     @property
     def num_frames(self) -> int:
@@ -141,7 +145,8 @@ def write_motion_library(library: MotionLibrary, path: str | Path) -> Path:
     clips_meta, start = [], 0
     for c in library.clips:
         clips_meta.append({"name": c.name, "captions": list(c.captions), "difficulty": c.difficulty,
-                           "source": c.source, "stats": c.stats, "start": start, "num_frames": c.num_frames})
+                           "source": c.source, "stats": c.stats, "check": c.check, "start": start,
+                           "num_frames": c.num_frames})
         start += c.num_frames
     header = {
         "kind": LIBRARY_KIND, "format_version": FORMAT_VERSION,
@@ -214,7 +219,7 @@ def _read_library(data: np.lib.npyio.NpzFile, path: Path) -> MotionLibrary:
         robot = header["robot"]
         clips = tuple(
             MotionClip(name=m["name"], captions=tuple(m["captions"]), difficulty=m["difficulty"],
-                       fps=float(header["fps"]), source=m["source"], stats=m["stats"],
+                       fps=float(header["fps"]), source=m["source"], stats=m["stats"], check=m.get("check", {}),
                        **{k: a[m["start"]:m["start"] + m["num_frames"]] for k, a in arrays.items()})
             for m in header["clips"])
         return MotionLibrary(num_dof=int(robot["num_dof"]), joint_names=tuple(robot["joint_names"]),

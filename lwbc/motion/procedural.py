@@ -222,24 +222,41 @@ def assemble_joints(b: BodyInputs) -> np.ndarray:
     r_chest = rot
     j[:, 12] = j[:, 9] + mat_vec(r_chest, NECK_OFFSET)
     j[:, 15] = j[:, 12] + mat_vec(r_chest @ rot_zy(np.zeros(n), b.head_pitch), HEAD_OFFSET)
-    hips = hip_positions(b.pelvis_pos_w, rp)
-    up = np.array([0.0, 0.0, 1.0])
-    pelvis_fwd = np.concatenate([heading_axes(b.pelvis_ypr[:, 0])[0], np.zeros((n, 1))], -1)
     for side, sign in enumerate(SIDES):
         flip = np.array([1.0, sign, 1.0])
         collar = j[:, 9] + mat_vec(r_chest, COLLAR_OFFSET * flip)
         shoulder = collar + mat_vec(r_chest, SHOULDER_OFFSET * flip)
         elbow, wrist = two_link_ik(shoulder, shoulder + mat_vec(r_chest, b.hand_rel_c[:, side]),
                                    mat_vec(r_chest, b.elbow_pole_c[:, side]), UPPER_ARM_M, FOREARM_M)
+        for name, pos in (("collar", collar), ("shoulder", shoulder), ("elbow", elbow), ("wrist", wrist)):
+            j[:, _JOINT[("left_", "right_")[side] + name]] = pos
+    _set_legs(j, b, rp)
+    return j
+
+
+def _set_legs(j: np.ndarray, b: BodyInputs, rot_pelvis: np.ndarray) -> None:
+    """Hips, knees, ankles and toes of ``j`` (in place) from the pelvis pose and the feet."""
+    n = b.t_s.shape[0]
+    hips = hip_positions(b.pelvis_pos_w, rot_pelvis)
+    up = np.array([0.0, 0.0, 1.0])
+    pelvis_fwd = np.concatenate([heading_axes(b.pelvis_ypr[:, 0])[0], np.zeros((n, 1))], -1)
+    for side in (0, 1):
         rf = rot_zy(b.foot_yaw[:, side], b.foot_pitch[:, side])
         foot_fwd = np.concatenate([heading_axes(b.foot_yaw[:, side])[0], np.zeros((n, 1))], -1)
         knee, ankle = two_link_ik(hips[:, side], b.ankle_pos_w[:, side],
                                   foot_fwd + pelvis_fwd + 0.6 * up, THIGH_M, SHIN_M)
         for name, pos in (("hip", hips[:, side]), ("knee", knee), ("ankle", ankle),
-                          ("foot", ankle + mat_vec(rf, TOE_OFFSET_F)), ("collar", collar),
-                          ("shoulder", shoulder), ("elbow", elbow), ("wrist", wrist)):
+                          ("foot", ankle + mat_vec(rf, TOE_OFFSET_F))):
             j[:, _JOINT[("left_", "right_")[side] + name]] = pos
-    return j
+
+
+def move_pelvis(joints_w: np.ndarray, b: BodyInputs, old_pelvis_w: np.ndarray) -> np.ndarray:
+    """The joints of :func:`assemble_joints` after the pelvis moved from ``old_pelvis_w`` (T, 3) to
+    ``b.pelvis_pos_w`` (orientations and every other input unchanged): the upper body translates
+    with it and only the legs are solved again (a cheap update, exact)."""
+    out = joints_w + (b.pelvis_pos_w - old_pelvis_w)[:, None, :]
+    _set_legs(out, b, pelvis_rotations(b.pelvis_ypr))
+    return out
 
 
 _JOINT = {n: i for i, n in enumerate((

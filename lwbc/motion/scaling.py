@@ -419,11 +419,12 @@ def make_targets(joints_w: np.ndarray, robot: RobotSkeleton, where: str, fps: fl
             1.0 - (clearance[:, i] - FOOT_ORI_FULL_M) / (FOOT_ORI_FADE_M - FOOT_ORI_FULL_M), 0.1, 1.0)
     # The stance weight fades with the target foot's speed, tilt and height, and is smoothed in time:
     # a weight that switched between frames would jolt the solution (acceleration spikes).
-    planted = (np.clip(1.0 - speed / STANDING_SPEED_M_PER_S, 0.0, 1.0) * np.clip(1.0 - tilt / STANDING_TILT_RAD, 0.0, 1.0)
-               * np.clip(1.0 - clearance / FOOT_ORI_FULL_M, 0.0, 1.0))
-    planted = gaussian_filter1d(planted, sigma=STANCE_SMOOTH_S * fps, axis=0, mode="nearest")
+    stance = (np.clip(1.0 - speed / STANDING_SPEED_M_PER_S, 0.0, 1.0)
+              * np.clip(1.0 - tilt / STANDING_TILT_RAD, 0.0, 1.0)
+              * np.clip(1.0 - clearance / FOOT_ORI_FULL_M, 0.0, 1.0))
+    stance = gaussian_filter1d(stance, sigma=STANCE_SMOOTH_S * fps, axis=0, mode="nearest")
     pos_gain = np.ones(pos_w.shape[:2])
-    pos_gain[:, feet] = 1.0 + (STANCE_FOOT_GAIN - 1.0) * planted
+    pos_gain[:, feet] = 1.0 + (STANCE_FOOT_GAIN - 1.0) * stance
     return RetargetTargets(
         pos_w=pos_w, rot_w=np.stack([rot[n] for n in ORI_TARGETS], axis=1), ori_gain=gain, pos_gain=pos_gain,
         twist_axis_w=np.stack([twist_axis[n] for n in ORI_TARGETS], axis=1),

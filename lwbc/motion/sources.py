@@ -85,7 +85,8 @@ class ManifestEntry:
     """Absolute path of the clip, resolved against the manifest's folder."""
     name: str
     captions: tuple[str, ...]
-    difficulty: str
+    difficulty: str | None
+    """easy or hard; None (not given): inferred from the motion (:func:`infer_difficulty`)."""
     true_fps: float | None
     """The real capture rate where the file's header is wrong (or simply the rate)."""
     sha256: str | None
@@ -123,7 +124,8 @@ def read_manifest(path: str | Path) -> tuple[ManifestEntry, ...]:
     """Read a motion manifest strictly: a list of objects with at least ``file``.
 
     Known keys: file, name, cmu_trial, cmu_description, captions (list of str), difficulty
-    (easy|hard, default easy), true_fps (> 0), header_fps_wrong, source, sha256, bytes.
+    (easy|hard; absent: inferred from the motion), true_fps (> 0), header_fps_wrong, source, sha256,
+    bytes.
     """
     path = Path(path)
     data = read_json_file(path)
@@ -151,7 +153,7 @@ def read_manifest(path: str | Path) -> tuple[ManifestEntry, ...]:
             file=(path.parent / file).resolve(),
             name=str(name or Path(file).stem),
             captions=tuple(c.strip() for c in captions),
-            difficulty=check_difficulty(entry.get("difficulty", "easy"), where),
+            difficulty=None if entry.get("difficulty") is None else check_difficulty(entry["difficulty"], where),
             true_fps=None if fps is None else float(fps),
             sha256=_entry_field(entry, "sha256", str, where),
             provenance={("origin" if k == "source" else k): entry[k]

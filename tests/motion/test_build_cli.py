@@ -145,3 +145,77 @@ def test_29_dof_library(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, short_m
     assert cli.main(["motion", "build", "--source", "builtin", "--dof", "29", "--out", str(out)]) == 0
     lib = load_motion_library(out)
     assert lib.num_dof == 29 and lib.joint_names == JOINT_NAMES_29 and lib.clips[0].joint_pos.shape[1] == 29
+
+
+def shaken_motion(base: HumanMotion) -> HumanMotion:
+    """A standing clip whose whole body is shaken sideways at 3 Hz by 5 cm: infeasible (no stance
+    can push the body around that fast)."""
+    t = np.arange(base.num_frames) / base.fps
+    joints = base.joints_w.copy()
+    joints[..., 1] += (0.05 * np.sin(2 * np.pi * 3.0 * t) * np.clip(t - 0.2, 0.0, 1.0))[:, None]
+    return HumanMotion(name="shaken", joints_w=joints, fps=base.fps, captions=("a person shakes",), difficulty="easy")
+
+
+def test_build_stores_the_check_and_strict_leaves_infeasible_clips_out(
+        tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch,
+        short_motions: list[HumanMotion]) -> None:
+    """Every clip's feasibility report goes into the header and each infeasible clip gets one
+    line; --strict writes only the feasible ones; `motion info` shows the verdict."""
+    motions = [short_motions[0], shaken_motion(short_motions[0])]
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: (motions, []))
+    out = tmp_path / "all.npz"
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert [ln for ln in captured.err.splitlines() if "infeasible" in ln] == [
+        ln for ln in captured.err.splitlines() if ln.startswith("lwbc: infeasible shaken (kept): zmp")]
+    summary = last_json(captured.out)
+    assert summary["num_infeasible"] == 1 and summary["infeasible"][0]["clip"] == "shaken"
+    lib = load_motion_library(out)
+    assert lib.clip("stand_still").check["feasible"] and not lib.clip("shaken").check["feasible"]
+    assert lib.clip("shaken").check["zmp_inside_share"] < 0.95
+    assert cli.main(["motion", "info", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "verdict" in table and "infeasible" in table and " feasible" in table
+    strict = tmp_path / "strict.npz"
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(strict), "--strict", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "lwbc: infeasible shaken (left out)" in captured.err
+    assert last_json(captured.out)["left_out"] == ["shaken"]
+    assert load_motion_library(strict).names == ("stand_still",)
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: (motions[1:], []))
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(tmp_path / "none.npz"), "--strict"]) == 2
+    assert "none of the 1 clips is feasible" in capsys.readouterr().err
+
+
+def test_info_marks_libraries_built_before_the_check(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                    monkeypatch: pytest.MonkeyPatch,
+                                                    short_motions: list[HumanMotion]) -> None:
+    """A library whose clips carry no report (an older build) reads as 'unchecked', not feasible."""
+    import dataclasses
+
+    monkeypatch.setattr(build, "load_source", lambda *a, **k: (short_motions[:1], []))
+    out = tmp_path / "lib.npz"
+    assert cli.main(["motion", "build", "--source", "builtin", "--out", str(out)]) == 0
+    lib = load_motion_library(out)
+    old = dataclasses.replace(lib, clips=tuple(dataclasses.replace(c, check={}) for c in lib.clips))
+    old.save(out)
+    capsys.readouterr()
+    assert cli.main(["motion", "info", str(out), "--json"]) == 0
+    assert last_json(capsys.readouterr().out)["clips"][0]["verdict"] == "unchecked"
+
+
+def test_cmu_daz_clip_starts_without_the_t_pose_blend(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                      cmu_dir: Path) -> None:
+    """A Daz-converted CMU clip built with `motion build --source bvh` has its blend-in from the
+    T-pose trimmed (reported per clip), so its keypoints move slower than 3 m/s in the first 0.2 s
+    (untrimmed, the hands swing at about 15 m/s)."""
+    folder = tmp_path / "bvh"
+    folder.mkdir()
+    shutil.copy(cmu_dir / "bvh" / "05_01.bvh", folder / "05_01.bvh")
+    out = tmp_path / "lib.npz"
+    assert cli.main(["motion", "build", "--source", "bvh", str(folder), "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    trimmed = last_json(captured.out)["blend_in_trimmed"]
+    assert trimmed == [{"clip": "05_01", "blend_in_frames": 4}] and "trimmed 4 blend-in frames" in captured.err
+    clip = load_motion_library(out).clip("05_01")
+    assert clip.source["blend_in_frames"] == 4 and clip.check["start_keypoint_speed_m_per_s"] < 3.0

@@ -130,10 +130,11 @@ def test_same_motion_at_any_fps(lib: dict[str, HumanMotion]) -> None:
 
 
 def test_library_is_fast() -> None:
-    """The library is rebuilt by every motion-build command, so it must stay quick."""
-    t0 = time.perf_counter()
+    """The library is rebuilt by every motion-build command, so it must stay quick (this
+    process's CPU time: on a shared machine the wall clock also counts the other processes)."""
+    t0 = time.process_time()
     builtin_motions(FPS)
-    assert time.perf_counter() - t0 < 1.0
+    assert time.process_time() - t0 < 1.0
 
 
 def test_bad_gait_rejected() -> None:

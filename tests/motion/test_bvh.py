@@ -439,3 +439,31 @@ def test_cmu_real_file_parses_fast(cmu_dir: Path) -> None:
     motion = load_bvh(path)
     assert time.perf_counter() - start < 0.5 and motion.num_frames == 340
     assert motion.source["blend_in_frames"] == 3 and motion.source["first_frame"] == 4
+
+
+def test_blend_in_from_a_reference_pose_is_detected() -> None:
+    """Three leading frames whose arm swings 0.5 rad per frame into a slowly moving clip are a
+    blend-in; a clip that moves the same throughout has none."""
+    from lwbc.motion.builtin import builtin_motions
+    from lwbc.motion.sources import leading_blend_frames
+    from lwbc.motion.skeleton import JOINT_INDEX
+
+    clip = builtin_motions(120.0)[13].joints_w  # waving: the arm moves, slowly
+    assert leading_blend_frames(clip, 120.0) == 0
+    blended = clip.copy()
+    wrist, elbow = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_elbow"]
+    for k, angle in enumerate((1.5, 1.0, 0.5)):
+        c, s = np.cos(angle), np.sin(angle)
+        arm = blended[k, wrist] - blended[k, elbow]
+        blended[k, wrist] = blended[k, elbow] + np.array([c * arm[0] - s * arm[2], arm[1], s * arm[0] + c * arm[2]])
+    assert leading_blend_frames(blended, 120.0) == 3
+
+
+def test_difficulty_is_inferred_without_a_manifest(cmu_dir: Path) -> None:
+    """A BVH clip loaded without a manifest is labelled by its speed, as HumanML3D clips are:
+    a run is hard, a wave easy (not everything easy)."""
+    run = load_bvh(cmu_dir / "bvh" / "09_01.bvh")
+    wave = load_bvh(cmu_dir / "bvh" / "141_16.bvh", fps=60.0)
+    assert run.difficulty == "hard" and wave.difficulty == "easy"
+    assert run.source["difficulty_inferred"]
+    assert load_bvh(cmu_dir / "bvh" / "09_01.bvh", difficulty="easy").difficulty == "easy"

@@ -115,6 +115,25 @@ def test_banded_solve_equals_dense_solve() -> None:
     assert np.allclose(solver.solve(blocks, rhs, 0.0, fixed).reshape(-1), expected, atol=1e-12)
 
 
+def test_banded_solve_with_the_acceleration_term_equals_dense_solve() -> None:
+    """With the second-difference term the band doubles (frames two apart couple): the banded
+    solve must still equal the dense one, fixed unknowns included."""
+    rng = np.random.default_rng(8)
+    num, n, w, w2 = 8, 4, 0.3, 0.9
+    a = rng.normal(size=(num, 3, n))
+    blocks = np.swapaxes(a, 1, 2) @ a + 0.05 * np.eye(n)
+    rhs = rng.normal(size=(num, n))
+    dense = smoothed_normal_matrix_dense(blocks, w, w2)
+    assert np.allclose(solve_smoothed_normal_equations(blocks, w, rhs, w_accel=w2).reshape(-1),
+                       np.linalg.solve(dense, rhs.reshape(-1)), atol=1e-12)
+    fixed = rng.random((num, n)) < 0.25
+    free = ~fixed.reshape(-1)
+    expected = np.zeros(num * n)
+    expected[free] = np.linalg.solve(dense[np.ix_(free, free)], rhs.reshape(-1)[free])
+    assert np.allclose(SmoothedNormalSolver(num, n, w, w2).solve(blocks, rhs, 0.0, fixed).reshape(-1), expected,
+                       atol=1e-12)
+
+
 def test_known_g1_trajectory_is_recovered(retargeter: G1Retargeter) -> None:
     """Targets made by the G1 itself must be matched (keypoints to < 2 mm) from the default start."""
     rt = G1Retargeter(make_retarget_cfg(w_smooth=1e-4, max_iterations=30, rel_tol=1e-6))
