@@ -1,7 +1,8 @@
 """``lwbc bench retarget``: retargeting throughput and quality on a fixed set of clips.
 
-The set is the built-in motion library plus, when ``../shared/data/cmu`` (relative to the
-repository root) exists, the CMU clips of its manifest. Throughput is measured on one core:
+The set is the built-in motion library plus, when ``$LWBC_CMU_DIR`` (default
+``../shared/data/cmu``, relative to the repository root) holds a ``manifest.json``, the CMU clips
+of that manifest; the summary says whether they were included and from where. Throughput is measured on one core:
 MuJoCo runs single-threaded and the retargeter pins BLAS to one thread, so ``frames_per_s``
 is output frames (at 50 fps) per second of retargeting wall time, loading excluded.
 """
@@ -23,6 +24,8 @@ from lwbc.motion.skeleton import HumanMotion
 
 CMU_RELATIVE = Path("..") / "shared" / "data" / "cmu"
 """The CMU clips, relative to the repository root (never part of the repository)."""
+CMU_ENV = "LWBC_CMU_DIR"
+"""Environment variable naming the CMU clip folder (overrides ``CMU_RELATIVE``)."""
 
 
 def repo_root() -> Path:
@@ -31,8 +34,9 @@ def repo_root() -> Path:
 
 
 def cmu_folder() -> Path | None:
-    """The shared CMU folder if it exists (with its manifest), else None."""
-    folder = (repo_root() / CMU_RELATIVE).resolve()
+    """The CMU folder (``$LWBC_CMU_DIR``, else the shared one) if it holds a manifest, else None."""
+    folder = Path(os.environ[CMU_ENV]) if os.environ.get(CMU_ENV) else repo_root() / CMU_RELATIVE
+    folder = folder.resolve()
     return folder if (folder / "manifest.json").is_file() else None
 
 
@@ -105,6 +109,7 @@ def bench_retarget(include_cmu: bool = True, num_dof: int = 27) -> dict:
         "threads": 1, "num_dof": num_dof, "cpu": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(), "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "sources": {s: _aggregate([r for r in rows if r["source"] == s]) for s in sources},
+        "cmu_included": "cmu" in sources, "cmu_dir": str(cmu_folder()) if "cmu" in sources else None,
         "clips": rows, "failures": [f.as_dict() for f in failures],
     }
 
@@ -125,6 +130,8 @@ def run_bench_retarget(as_json: bool = False, include_cmu: bool = True) -> int:
               f"limit violations {agg['joint_limit_violations']}")
     print(f"total    {summary['num_clips']:3d} clips {summary['num_frames']:6d} frames "
           f"{summary['frames_per_s']:7.0f} frames/s  mean kp err {summary['mean_keypoint_err_m'] * 100:.2f} cm")
+    print(f"CMU clips: {'included from ' + summary['cmu_dir'] if summary['cmu_included'] else 'not included'}"
+          + ("" if summary["cmu_included"] or not include_cmu else f" (set {CMU_ENV} to a folder with manifest.json)"))
     for f in summary["failures"]:
         print(f"lwbc: skipped {f['clip']} ({f['stage']} failed): {f['error']}", file=sys.stderr)
     return 0
