@@ -81,7 +81,7 @@ def _eval(args: argparse.Namespace) -> int:
 
     return run_eval(suite=args.suite, policies=args.policy, out=args.out, commands=args.commands,
                     motions=args.motions, resume=args.resume, as_json=args.json, finish=write_report,
-                    mjcf=args.mjcf)
+                    mjcf=args.mjcf, ray=args.ray, ray_workers=args.ray_workers)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -264,6 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="keep the finished episodes in --out and run the rest")
     p.add_argument("--mjcf", default=None, help="evaluate on this external G1 MJCF (sim2sim; joints matched by name, "
                    "e.g. the variant from `lwbc export --mjcf`)")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the suite's units on a Ray cluster: no ADDRESS starts a local one, 'auto' or HOST:PORT "
+                   "joins one (needs pip install -e \".[distributed]\"); results are identical to a local run")
+    p.add_argument("--ray-workers", type=int, default=None, help="[--ray] workers (default: one per CPU of the cluster)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=_eval)
 

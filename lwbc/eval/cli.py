@@ -183,8 +183,13 @@ def robot_identity(mjcf: str | None) -> dict[str, Any]:
 
 def run_eval(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
              motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0,
-             finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None) -> int:
+             finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
+             ray: str | None = None, ray_workers: int | None = None) -> int:
     """Run ``suite`` for every ``--policy``, write the result folder, print the summary; exit status.
+
+    ``ray`` runs the units on a Ray cluster (:mod:`lwbc.eval.distributed`): '' starts a local one,
+    ``auto`` or ``HOST:PORT`` joins one; ``ray_workers`` caps its workers (default one per CPU). The
+    result folder is the same as a local run's; the printed result adds ``ray`` (workers, retries).
 
     ``mjcf`` evaluates every policy on that external G1 model instead of the built-in one (sim2sim,
     :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
@@ -214,6 +219,12 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     episode_commands = command_list if cfg.episodes.source == "commands" or command_table is None else None
     from lwbc.outputs import check_output_dir
 
+    if ray is not None:  # fail on a missing Ray or an unreachable address before any file is written
+        from lwbc.eval.distributed import check_address, import_ray, is_loopback
+
+        import_ray(local=is_loopback(ray or None))
+        if ray:
+            check_address(ray)
     out_dir = check_output_dir(Path(out) if out else Path("eval") / cfg.name, "--out",
                                inputs=[suite, commands, *policies, *motions.split(",")])
     clips, motions_id = resolve_motions(motions)
@@ -229,12 +240,20 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     out_dir.mkdir(parents=True, exist_ok=True)
     run_file.write_text(json.dumps(identity, indent=2))
     num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, episode_commands))
+    executor = None
+    if ray is not None:
+        from lwbc.eval.distributed import RayExecutor
+
+        executor = RayExecutor(ray or None, ray_workers)
     try:
-        rows = run_suite(cfg, clips, loaded, out_dir, resume, episode_commands, threads, command_table)
+        rows = run_suite(cfg, clips, loaded, out_dir, resume, episode_commands, threads, command_table, executor)
     except KeyboardInterrupt:
         print(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "
               "to finish the rest", file=sys.stderr)
         raise
+    finally:
+        if executor is not None:
+            executor.close()
     summary = {"format_version": SUMMARY_FORMAT_VERSION,
                "suite": {"name": cfg.name, "path": cfg.source_path, "sha256": identity["suite_sha256"],
                          "config": asdict(cfg)},
@@ -250,6 +269,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes, "robot": robot,
               "policies": _headline(summary)}
+    if executor is not None:
+        result["ray"] = executor.report()
     if finish is not None:
         result.update(finish(out_dir))
     if as_json:

@@ -84,15 +84,18 @@ def _runner(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPolicy, a
     return calls[experiment]
 
 
-def run_experiments(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, done: pd.DataFrame,
-                    columns: tuple[str, ...], threads: int = 0,
-                    commands: tuple[tuple[str, str, str], ...] | None = None) -> None:
-    """Run the suite's experiment tables for every policy, appending rows to ``out_dir/metrics.csv``."""
+def pending_experiments(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path,
+                        have: set[tuple[str, str, str]],
+                        commands: tuple[tuple[str, str, str], ...] | None = None) -> list[tuple[int, str]]:
+    """(policy index, experiment) of every experiment still to run, in the order they are written.
+
+    ``have`` holds the (policy, episode, metric) rows already in ``metrics.csv``; an experiment is
+    done when every planned row is there and its artifact exists (experiments' episode ids carry
+    the experiment's prefix, so one experiment's rows never complete another's)."""
     from lwbc.eval.runner import file_stem
 
-    csv_path = out_dir / "metrics.csv"
-    have = set(zip(done["policy"], done["episode"], done["metric"])) if len(done) else set()
-    for policy in policies:
+    out = []
+    for p, policy in enumerate(policies):
         artifact_dir = out_dir / "artifacts" / file_stem(policy.name)
         for experiment in EXPERIMENT_TABLES:
             if getattr(suite, experiment) is None or not applies(experiment, policy):
@@ -102,14 +105,44 @@ def run_experiments(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], ou
             if all((policy.name, e, m) in have for e, m in planned) and (
                     artifact is None or (artifact_dir / artifact).is_file()):
                 continue
-            print(f"eval {suite.name}: {experiment} for {policy.name}", file=sys.stderr)
-            rows = _runner(suite, experiment, clips, policy, artifact_dir, threads, commands)()
-            fresh = [dict(r, policy=policy.name, experiment=experiment) for r in rows
-                     if (policy.name, r["episode"], r["metric"]) not in have]
-            if fresh:
-                pd.DataFrame(fresh, columns=list(columns)).to_csv(csv_path, mode="a", header=False, index=False,
-                                                                    na_rep="nan")
-            have |= {(policy.name, r["episode"], r["metric"]) for r in rows}
+            out.append((p, experiment))
+    return out
 
 
-__all__ = ["SEED_OFFSET", "ARTIFACT", "applies", "planned_rows", "run_experiments"]
+def experiment_rows(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPolicy, artifact_dir: Path,
+                    threads: int = 0, commands: tuple[tuple[str, str, str], ...] | None = None) -> list[dict[str, object]]:
+    """Run one experiment for one policy: its rows (artifacts written to ``artifact_dir``)."""
+    return _runner(suite, experiment, clips, policy, artifact_dir, threads, commands)()
+
+
+def experiment_csv(rows: list[dict[str, object]], policy_name: str, experiment: str,
+                   have: set[tuple[str, str, str]], columns: tuple[str, ...]) -> str:
+    """The ``metrics.csv`` lines of an experiment's rows not yet in ``have`` ('' when none), as appended."""
+    fresh = [dict(r, policy=policy_name, experiment=experiment) for r in rows
+             if (policy_name, r["episode"], r["metric"]) not in have]
+    if not fresh:
+        return ""
+    return pd.DataFrame(fresh, columns=list(columns)).to_csv(header=False, index=False, na_rep="nan")
+
+
+def run_experiments(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, done: pd.DataFrame,
+                    columns: tuple[str, ...], threads: int = 0,
+                    commands: tuple[tuple[str, str, str], ...] | None = None) -> None:
+    """Run the suite's experiment tables for every policy, appending rows to ``out_dir/metrics.csv``."""
+    from lwbc.eval.runner import append_csv, file_stem
+
+    csv_path = out_dir / "metrics.csv"
+    have = set(zip(done["policy"], done["episode"], done["metric"])) if len(done) else set()
+    for p, experiment in pending_experiments(suite, clips, policies, out_dir, have, commands):
+        policy = policies[p]
+        print(f"eval {suite.name}: {experiment} for {policy.name}", file=sys.stderr)
+        rows = experiment_rows(suite, experiment, clips, policy, out_dir / "artifacts" / file_stem(policy.name),
+                               threads, commands)
+        text = experiment_csv(rows, policy.name, experiment, have, columns)
+        if text:
+            append_csv(csv_path, text)
+        have |= {(policy.name, r["episode"], r["metric"]) for r in rows}
+
+
+__all__ = ["SEED_OFFSET", "ARTIFACT", "applies", "planned_rows", "pending_experiments", "experiment_rows",
+           "experiment_csv", "run_experiments"]
