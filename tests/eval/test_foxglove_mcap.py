@@ -40,6 +40,16 @@ def _json(path: Path, topic: str) -> list[tuple[int, dict]]:
         return [(m.log_time, json.loads(m.data)) for _, _, m in make_reader(f).iter_messages(topics=[topic])]
 
 
+def _class_from_schema(files: list, name: str) -> type:
+    """The message class a generic reader builds from the file's own FileDescriptorSet."""
+    from google.protobuf import descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    for fd in files:
+        pool.Add(fd)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+
+
 def test_every_channel_has_its_documented_schema(run_file: SimpleNamespace) -> None:
     """Each topic carries the schema the table names; foxglove.* ones as protobuf with Foxglove's descriptors."""
     want = {"/robot/geometry", "/reference/geometry", "/reference/tf", "/reference/markers", "/log", "/joints",
@@ -47,15 +57,21 @@ def test_every_channel_has_its_documented_schema(run_file: SimpleNamespace) -> N
     assert want <= set(run_file.channels)
     with open(run_file.path, "rb") as f:
         summary = make_reader(f).get_summary()
+    decoders: dict[int, type] = {}
     for channel in summary.channels.values():
         schema = summary.schemas[channel.schema_id]
         assert schema.name == TOPICS[channel.topic]
         if schema.name in PROTOBUF_CLASSES:
             assert channel.message_encoding == "protobuf" and schema.encoding == "protobuf"
-            files = {f.name for f in FileDescriptorSet.FromString(schema.data).file}
-            assert PROTOBUF_CLASSES[schema.name].DESCRIPTOR.file.name in files
+            files = FileDescriptorSet.FromString(schema.data).file
+            assert PROTOBUF_CLASSES[schema.name].DESCRIPTOR.file.name in {f.name for f in files}
+            decoders[channel.id] = _class_from_schema(files, schema.name)  # as a reader without the package does
         else:
             assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+    with open(run_file.path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.id in decoders:
+                assert decoders[channel.id].FromString(message.data).ByteSize() > 0
 
 
 def test_geometry_entities_follow_tf_frames(run_file: SimpleNamespace) -> None:
