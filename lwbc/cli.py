@@ -315,7 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "and the success of its evaluated snapshots")
     p.add_argument("kind", choices=("teacher", "students", "progress"))
     p.add_argument("--run", action="append", required=True,
-                   help="run folder (teacher, progress), or NAME=DIR per student (repeatable)")
+                   help="run folder (teacher, progress), or NAME=DIR per student (repeatable; DIR may be the "
+                   "student checkpoint when its run is not kept)")
     p.add_argument("--eval", required=True, dest="eval_dir", action="append",
                    help="`lwbc eval tracking` result folder (progress: one per evaluated snapshot, repeatable)")
     p.add_argument("--out", required=True, help="report folder (e.g. reports/teacher)")

@@ -124,10 +124,12 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
     if missing:
         raise LwbcError(f"{eval_dir}: the evaluation has no policy {', '.join(missing)}; "
                         f"it has {', '.join(summary['aggregates'])}")
-    loaded = {name: read_run(path) for name, path in runs.items()}
+    loaded = {name: _student_run(path) for name, path in runs.items()}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plot_student_curves({name: run["history"] for name, run in loaded.items()}, out / "loss_curves.png")
+    with_history = {name: run["history"] for name, run in loaded.items() if run["history"]}
+    if len(with_history) == len(loaded):
+        plot_student_curves(with_history, out / "loss_curves.png")
     (out / "config.json").write_text(json.dumps({name: run["config"] for name, run in loaded.items()}, indent=2)
                                      + "\n")
     lines = ["# Students: DAgger distillation of the teacher into text-conditioned CVAE and MLP policies", "",
@@ -137,10 +139,14 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
         cfg, hist = run["config"], run["history"]
         steps = run["iteration"] * cfg["steps_per_iteration"] * cfg["task"]["num_envs"]
         last = hist[-20:]
-        mse = sum(h["action_mse"] for h in last) / len(last)
-        err = sum(h["action_err_rad"] for h in last) / len(last)
-        lines.append(f"| {name} | {run['iteration']} | {steps:,} | {compute_time_s(hist) / 3600:.2f} | "
-                     f"{cfg['preset']} | {runs_encoder(run)} | {cfg['relative_tracking']} | {mse:.4f} | {err:.4f} |")
+        if last:
+            mse = f"{sum(h['action_mse'] for h in last) / len(last):.4f}"
+            err = f"{sum(h['action_err_rad'] for h in last) / len(last):.4f}"
+            hours = f"{compute_time_s(hist) / 3600:.2f}"
+        else:  # from the checkpoint alone: its recorded final loss; the curve is not kept there
+            mse, err, hours = f"{cfg.get('final_imitation_loss', float('nan')):.4f}", "n/a", "n/a"
+        lines.append(f"| {name} | {run['iteration']} | {steps:,} | {hours} | "
+                     f"{cfg['preset']} | {runs_encoder(run)} | {cfg['relative_tracking']} | {mse} | {err} |")
     lines += ["", "Each was trained with (same budget for both)", "", "```bash"]
     for name, run in loaded.items():
         cfg = run["config"]
@@ -149,7 +155,12 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
                      f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']} --out runs/student-{name} "
                      f"--iterations {run['iteration']} --envs {cfg['task']['num_envs']}{flags}")
     lines += ["```", "", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
-              "", "![DAgger curves](loss_curves.png)", ""]
+              ""]
+    if len(with_history) < len(loaded):
+        lines += ["(Built from the student checkpoints: their training states, which hold the per-iteration "
+                  "curves, are not kept; the final imitation loss is the one each checkpoint records.)", ""]
+    if (out / "loss_curves.png").is_file():
+        lines += ["![DAgger curves](loss_curves.png)", ""]
     policies = [teacher, *runs]
     lines += _tracking_intro(summary)
     lines += ["## Teacher vs students", ""]
@@ -160,6 +171,22 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
     page = out / "README.md"
     page.write_text("\n".join(lines) + "\n")
     return page
+
+
+def _student_run(path: str | Path) -> dict[str, Any]:
+    """A student run folder's newest state, or (when only the policy is kept) its checkpoint:
+    a ``.pt`` file or a shipped name, read as a run without history."""
+    source = Path(path)
+    if source.is_dir():
+        return read_run(source)
+    from lwbc.policies.checkpoint import read_checkpoint
+
+    meta, _ = read_checkpoint(str(path))
+    if meta["kind"] not in ("cvae", "mlp"):
+        raise LwbcError(f"{path}: is a {meta['kind']} checkpoint, not a student")
+    config = dict(meta.get("train_config", {}))
+    return {"path": meta["source"], "iteration": int(config.get("iteration", 0)), "history": [],
+            "config": config, "parents": [], "encoder": meta.get("text_encoder")}
 
 
 def runs_encoder(run: dict[str, Any]) -> str:

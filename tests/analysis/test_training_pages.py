@@ -84,3 +84,12 @@ def test_bad_report_requests_are_one_clear_error(tmp_path) -> None:
         run_training_report("students", ["somewhere"], str(tmp_path), str(tmp_path / "out"))
     with pytest.raises(LwbcError, match="no training run"):
         run_training_report("teacher", [str(tmp_path)], str(tmp_path), str(tmp_path / "out"))
+
+
+def test_students_page_from_checkpoints_when_the_runs_are_gone(tmp_path) -> None:
+    """Shipped students (no run folders kept) still give the page: iterations and the final loss
+    their checkpoints record, the evaluation tables, and no curve claimed."""
+    page = write_students_report({"cvae": "cvae", "mlp": "mlp"}, _summary(tmp_path, ["teacher", "cvae", "mlp"]),
+                                 tmp_path / "rep")
+    text = page.read_text()
+    assert "| cvae | 800 |" in text and "not kept" in text and "loss_curves.png" not in text
