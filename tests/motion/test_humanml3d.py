@@ -181,3 +181,24 @@ def test_range_outside_the_clip_fails_only_that_line(tmp_path: Path) -> None:
     assert result.names == ("000014",)
     (file, message), = result.failures
     assert file.endswith("000014.txt:2") and "leaves 0 frame(s) of the 40-frame clip" in message
+
+
+def test_humanml3d_library_carries_the_feasibility_check(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`motion build --source humanml3d` checks every clip and `motion check` reads the library:
+    a person standing still is feasible; one whose whole body is jerked back and forth (10 cm at
+    2 Hz, feet never lifted) is not: no floor force under the feet can do that."""
+    from lwbc import cli
+    from lwbc.motion.library import load_motion_library
+
+    write_clip(tmp_path, "000001", clip_h(80), [line("a person stands still")])
+    jerked = clip_h(80)
+    jerked[:, :, 2] += (0.1 * np.sin(2 * np.pi * 2.0 * np.arange(80) / HUMANML3D_FPS))[:, None]
+    write_clip(tmp_path, "000002", jerked, [line("a person is jerked back and forth")])
+    out = tmp_path / "lib.npz"
+    assert cli.main(["motion", "build", "--source", "humanml3d", str(tmp_path), "--out", str(out), "--json"]) == 0
+    capsys.readouterr()
+    lib = load_motion_library(out)
+    assert lib.clip("000001").check["feasible"] and not lib.clip("000002").check["feasible"]
+    assert cli.main(["motion", "check", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["num_clips"] == 2 and report["infeasible"] == ["000002"]
