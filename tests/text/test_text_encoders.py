@@ -35,7 +35,7 @@ def test_cache_encodes_identical_strings_once() -> None:
     enc._encode_batch = lambda texts: calls.append(list(texts)) or inner(texts)  # type: ignore[method-assign]
     first = enc.encode(["wave", "wave", "walk"])
     second = enc.encode(["walk", "wave"])
-    assert calls == [["wave", "walk"]]
+    assert calls == [["wave"], ["walk"]]  # each distinct text once, one text per forward pass
     np.testing.assert_array_equal(second, first[[2, 0]])
     info = enc.cache_info()
     assert (info.misses, info.hits, info.currsize) == (2, 3, 2)
