@@ -193,6 +193,8 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
     history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt", init_from=init_from,
                                       cpu_budget_s=None if cpu_minutes is None else 60.0 * cpu_minutes)
+    if not trainer.dist.is_main:  # torchrun: rank 0 prints the result
+        return 0
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
               "keypoint_tracking": last.get("Reward/keypoint_tracking", last.get("Reward/body_pos")),

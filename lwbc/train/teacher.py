@@ -7,9 +7,14 @@ ours) and saves everything needed to continue a run bit-for-bit: network and opt
 PPO's adaptive learning rate, torch's RNG, and the full task state (simulator states, random
 streams, curriculum, episode buffers).
 
-Distributed training: rsl-rl's multi-process mode requires CUDA devices (``cuda:<local_rank>``)
-and the NCCL backend, so ``torchrun`` with several CPU processes is not supported; on one CPU
-machine the simulator's thread pool already uses every core.
+Several processes: ``torchrun --nproc-per-node N -m lwbc train teacher …`` runs rsl-rl's PPO on
+N CPU ranks over gloo (:mod:`lwbc.train.distributed`): each rank steps ``--envs`` worlds of its
+own (seed ``seed + rank``), gradients are all-reduced, only rank 0 writes. A checkpoint holds
+the shared state once and every rank's task state (``ranks``). Resuming on the same number of
+ranks continues every rank exactly; on another number, rank r < the saved count continues saved
+rank r's worlds, random streams and curriculum, a rank beyond it starts fresh worlds from its own
+seed (its curriculum starts over), and saved ranks beyond the new count are dropped. The number
+of worlds per rank must stay the same.
 """
 
 from __future__ import annotations
@@ -24,9 +29,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from rsl_rl.runners import OnPolicyRunner
-
 from lwbc.errors import LwbcError
+from lwbc.train import distributed
 from lwbc.train.states import LATEST_MARKER, latest_state
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
 from lwbc.train.vecenv import TrackingVecEnv
@@ -213,14 +217,14 @@ class TeacherTrainer:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.motions_id = motions_id
-        torch.manual_seed(cfg.task.seed)
-        from lwbc.sim.batch import available_cores
-
-        torch.set_num_threads(cfg.torch_threads or available_cores())
-        self.task = TrackingTask(cfg.task, clips)
+        self.dist = distributed.setup()
+        """This process's rank (one process: rank 0 of 1)."""
+        torch.manual_seed(cfg.task.seed + self.dist.rank)
+        torch.set_num_threads(distributed.rank_threads(cfg.torch_threads, self.dist))
+        self.task = TrackingTask(distributed.rank_task_cfg(cfg.task, self.dist), clips)
         self.env = TrackingVecEnv(self.task)
         with redirect_stdout(sys.stderr):
-            self.runner = OnPolicyRunner(self.env, runner_cfg(cfg), log_dir=str(self.out_dir / "tb"), device="cpu")
+            self.runner = distributed.make_runner(self.env, runner_cfg(cfg), str(self.out_dir / "tb"), self.dist)
         self.iteration = 0
         self.history: list[dict] = []
         self.parents: list[dict] = []
@@ -232,19 +236,25 @@ class TeacherTrainer:
         return self.out_dir / "checkpoints" / f"train_{iteration:06d}.pt"
 
     def save(self) -> Path:
-        """Write the full training state (exact resume) and update ``latest``."""
+        """Write the full training state (exact resume) and update ``latest``.
+
+        With several ranks every rank calls it: their task states are gathered and rank 0 writes."""
         arrays, task_json = self.task.get_state()
+        mine = {"torch_rng": torch.get_rng_state(),
+                "task_arrays": {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()},
+                "task_json": task_json, "obs": self.env._obs.clone()}
+        ranks = distributed.gather_to_main(mine, self.dist)
+        path = self.checkpoint_path(self.iteration)
+        if ranks is None:
+            return path
         state = {
             "format": "lwbc-teacher-train", "version": TRAIN_STATE_VERSION,
             "iteration": self.iteration, "alg": self.runner.alg.save(),
-            "learning_rate": float(self.runner.alg.learning_rate),
-            "torch_rng": torch.get_rng_state(),
-            "task_arrays": {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()},
-            "task_json": task_json, "obs": self.env._obs.clone(),
+            "learning_rate": float(self.runner.alg.learning_rate), **ranks[0],
             "config_json": json.dumps(cfg_to_json(self.cfg)), "motions": self.motions_id,
             "history_json": json.dumps(self.history), "parents_json": json.dumps(self.parents),
+            "world_size": self.dist.world_size, "ranks": ranks[1:],
         }
-        path = self.checkpoint_path(self.iteration)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
         torch.save(state, tmp)
@@ -269,10 +279,19 @@ class TeacherTrainer:
                             f"this lwbc reads version {TRAIN_STATE_VERSION}")
         return state
 
+    def _read_shared(self, path: Path) -> dict:
+        """:meth:`_read_state` on rank 0, handed to every rank."""
+        return distributed.on_main(lambda: self._read_state(path), self.dist)
+
     def load(self, path: str | Path) -> None:
-        """Restore a training state written by :meth:`save` (same configuration)."""
+        """Restore a training state written by :meth:`save` (same configuration, same worlds per rank;
+        any number of ranks: see the module docstring)."""
         path = Path(path)
-        state = self._read_state(path)
+        state = self._read_shared(path)
+        saved_envs = json.loads(state["config_json"])["task"]["num_envs"]
+        if saved_envs != self.cfg.task.num_envs:
+            raise LwbcError(f"{path}: the run steps {saved_envs} worlds per process, this resume {self.cfg.task.num_envs}; "
+                            f"resume with --envs {saved_envs} (the number of processes may change)")
         if _learning_config(_upgraded(json.loads(state["config_json"]))) != _learning_config(cfg_to_json(self.cfg)):
             raise LwbcError(f"{path}: was written with a different configuration; resume with the same options")
         self._restore(state, task=True)
@@ -287,7 +306,7 @@ class TeacherTrainer:
         ``parents`` (saved with every state and exported with the policy).
         """
         path = Path(path)
-        state = self._read_state(path)
+        state = self._read_shared(path)
         parent_cfg = _upgraded(json.loads(state["config_json"]))
         if parent_cfg["hidden_dims"] != list(self.cfg.hidden_dims):
             raise LwbcError(f"{path}: network {parent_cfg['hidden_dims']} differs from this run's "
@@ -304,16 +323,18 @@ class TeacherTrainer:
         self.runner.alg.learning_rate = float(state["learning_rate"])
         for group in self.runner.alg.optimizer.param_groups:
             group["lr"] = self.runner.alg.learning_rate
-        torch.set_rng_state(state["torch_rng"])
-        if task:
-            self.task.set_state({k: v.numpy() for k, v in state["task_arrays"].items()}, state["task_json"])
-            self.env._obs = state["obs"]
+        mine = distributed.rank_state(state, self.dist)  # None: a rank the saved run did not have
+        if mine is not None:
+            torch.set_rng_state(mine["torch_rng"])
+        if task and mine is not None:
+            self.task.set_state({k: v.numpy() for k, v in mine["task_arrays"].items()}, mine["task_json"])
+            self.env._obs = mine["obs"]
         self.iteration = int(state["iteration"])
         self.history = json.loads(state["history_json"])
 
     def latest_checkpoint(self) -> Path | None:
-        """The newest training state in ``out_dir``, if any."""
-        return latest_state(self.out_dir)
+        """The newest training state in ``out_dir``, if any (rank 0's answer on every rank)."""
+        return distributed.on_main(lambda: latest_state(self.out_dir), self.dist)
 
     # -- training ----------------------------------------------------------------------------
     def train(self, iterations: int, progress: bool = True, cpu_budget_s: float | None = None) -> list[dict]:
@@ -324,13 +345,14 @@ class TeacherTrainer:
         compare at equal CPU time."""
         runner, alg = self.runner, self.runner.alg
         alg.train_mode()
+        if self.dist.is_distributed:
+            alg.broadcast_parameters()  # every rank starts from rank 0's networks
         runner.logger.init_logging_writer()
+        progress = progress and self.dist.is_main
         obs = self.env.get_observations()
         start_iteration, t_start = self.iteration, time.time()
-        steps_per_iteration = self.cfg.num_steps_per_env * self.env.num_envs
-        from lwbc.sim.batch import available_cores
-
-        update_threads = self.cfg.torch_threads or available_cores()
+        steps_per_iteration = self.cfg.num_steps_per_env * self.env.num_envs * self.dist.world_size
+        update_threads = distributed.rank_threads(self.cfg.torch_threads, self.dist)
         collect_threads = self.cfg.collect_torch_threads or update_threads
         track_key = "Reward/keypoint_tracking" if "keypoint_tracking" in self.task.weights else "Reward/body_pos"
         track_label = "kp" if track_key.endswith("keypoint_tracking") else "body"
@@ -349,23 +371,27 @@ class TeacherTrainer:
                         logs.setdefault(k, []).append(float(v))
                 alg.compute_returns(obs)
             t_collect = time.time() - t0
+            rollout = distributed.digest([alg.storage.rewards, alg.storage.actions]) if self.dist.is_distributed else ""
             torch.set_num_threads(update_threads)
             with redirect_stdout(sys.stderr):
                 losses = alg.update()
             check_finite(alg)
             t_learn = time.time() - t0 - t_collect
             self.iteration += 1
+            cpu_s = distributed.sum_over_ranks(time.process_time() - cpu_mark, self.dist)  # every rank's CPU time
             row = {"iteration": self.iteration, "steps_per_s": steps_per_iteration / (t_collect + t_learn),
-                   "collect_s": t_collect, "learn_s": t_learn, "cpu_s_total": cpu_total + time.process_time() - cpu_mark,
+                   "collect_s": t_collect, "learn_s": t_learn, "cpu_s_total": cpu_total + cpu_s,
                    **{f"Loss/{k}": float(v) for k, v in losses.items()},
                    **{k.lstrip("/"): float(np.mean(v)) for k, v in logs.items()},
                    **standard_tags(alg, logs, steps_per_iteration / (t_collect + t_learn), self.task)}
+            if self.dist.is_distributed:  # ranks' digests: parameters equal (else an error), rollouts their own
+                row.update(distributed.check_in_sync(alg, rollout, self.dist))
             self.history.append(row)
             cpu_total, cpu_mark = row["cpu_s_total"], time.process_time()
             writer = runner.logger.writer
             if writer is not None:
                 for k, v in row.items():
-                    if k != "iteration":
+                    if k != "iteration" and isinstance(v, (int, float)):
                         writer.add_scalar(k, v, self.iteration)
             if progress:
                 done = self.iteration - start_iteration
@@ -407,8 +433,11 @@ class TeacherTrainer:
                                  action_offset="reference_joint_pos", reference_layout=reference_layout,
                                  leg_natural_freq_hz=self.cfg.task.leg_natural_freq_hz)
         meta = make_meta("teacher", arch.to_dict(), contract, train_config=train_config)
+        if not self.dist.is_main:  # rank 0 writes it
+            return Path(path)
         return save_checkpoint(path, actor, meta)
 
     def close(self) -> None:
-        """Release the simulator."""
+        """Release the simulator; with several ranks, wait for all and end the process group."""
         self.env.close()
+        distributed.shutdown(self.dist)
