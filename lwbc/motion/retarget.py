@@ -90,8 +90,8 @@ class RetargetCfg:
     """Weight of the second-difference term: a low-pass on the solution (about 8 Hz at 50 fps)
     that keeps frame-to-frame jitter of the residual errors out of the accelerations, which the
     ZMP and the torques of a tracking policy see amplified by fps^2."""
-    max_joint_step_rad: float = 0.12
-    """A joint moving more than this between two frames (6 rad/s at 50 fps) after the solve marks a
+    flip_speed_rad_per_s: float = 10.0
+    """A joint faster than this after the solve (more than a performable clip allows) marks a
     possible branch flip; the clip is solved again from a frame-by-frame warm start."""
     max_iterations: int = 12
     """LM iterations at most (each one Jacobian evaluation)."""
@@ -368,7 +368,7 @@ class G1Retargeter:
         targets = make_targets(joints_w, self.skeleton, where, self.cfg.fps,
                                self.cfg.floor_window_s, self.cfg.floor_smooth_s)
         qpos, info = self.solve(targets)
-        if max_joint_step(qpos) > self.cfg.max_joint_step_rad:
+        if max_joint_step(qpos) * self.cfg.fps > self.cfg.flip_speed_rad_per_s:
             # a branch flip (see lwbc.motion.warmstart): solve again from a frame-by-frame guess
             again, info_again = self.solve(targets, sequential_guess(self, targets))
             # kept only if it removes most of the jump: a fast clip (a run) jumps for other reasons
