@@ -27,7 +27,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.linalg import solveh_banded
 
-from lwbc.motion.procedural import FOOT_CENTRE_X_M, GRAVITY_MPS2, SIDES, heading_axes
+from lwbc.motion.procedural import FOOT_CENTRE_X_M, GRAVITY_MPS2, heading_axes
 from lwbc.motion.skeleton import JOINT_INDEX as J
 
 PLAN_RATE_HZ = 100.0
@@ -230,4 +230,4 @@ def balance_pelvis(b, holds: list, settle, iterations: int = 3, tol_m: float = 5
     return {"max_zmp_err_m": err, "iterations": done}
 
 
-__all__ = ["balance_pelvis", "body_zmp", "plan_com", "point_masses", "zmp_reference", "SIDES"]
+__all__ = ["balance_pelvis", "body_zmp", "plan_com", "point_masses", "zmp_reference"]

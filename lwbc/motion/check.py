@@ -29,7 +29,7 @@ jump (:func:`is_agile`) may move their joints faster.
 from __future__ import annotations
 
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -322,7 +322,3 @@ def check_library(library: MotionLibrary, cfg: CheckCfg | None = None) -> list[d
     checker = FeasibilityChecker(library.num_dof, cfg)
     return [checker.check_clip(c) for c in library.clips]
 
-
-def config_dict(cfg: CheckCfg) -> dict:
-    """The full check configuration (stored with results)."""
-    return asdict(cfg)
