@@ -17,10 +17,13 @@ def _cache_root() -> Path:
 
 
 def _code_digest(digest: object) -> None:
-    from lwbc.motion import build, bvh, retarget, scaling
+    """Every module of the motion stage (loaders, generator, solver, foot locking, checks): a
+    change to any of them can change a retargeted clip, so it rebuilds the cached libraries."""
+    import lwbc.motion
 
-    for module in (build, bvh, retarget, scaling):
-        digest.update(Path(module.__file__).read_bytes())  # type: ignore[attr-defined]
+    for module in sorted(Path(lwbc.motion.__file__).parent.glob("*.py")):
+        digest.update(module.name.encode())  # type: ignore[attr-defined]
+        digest.update(module.read_bytes())  # type: ignore[attr-defined]
 
 
 def builtin_library_path() -> Path:
