@@ -18,7 +18,8 @@ from lwbc.errors import LwbcError
 
 PPO_KEYS = ("learning_rate", "num_learning_epochs", "num_mini_batches", "entropy_coef", "lambda_sym",
             "init_noise_std", "num_steps_per_env")
-TEACHER_TARGETS = "success >= 95 % on easy clips and >= 80 % on hard clips, mean motion quality >= 0.85"
+TEACHER_TARGETS = ("under the success rule, easy clips >= 95 %, hard clips >= 80 %, the 13 CMU clips >= 80 %; "
+                   "paper motion quality >= 0.90")
 
 
 def _stages(run: dict[str, Any]) -> list[dict[str, Any]]:
@@ -83,6 +84,11 @@ def write_teacher_report(run_dir: str | Path, eval_dir: str | Path, out_dir: str
         lines.append(f"| {labels[key]} | {first:.4g} | {last:.4g} |")
     lines += _tracking_sections(summary, [policy], baseline="test:reference")
     lines += ["", f"Targets (issue): {TEACHER_TARGETS}."]
+    extra = [(name, title) for name, title in (("ab.md", "A/B of the teacher presets at equal CPU time"),
+                                               ("progress.md", "the next teacher's run in progress"))
+             if (out / name).is_file()]
+    if extra:
+        lines += ["", "See also: " + "; ".join(f"[{title}]({name})" for name, title in extra) + "."]
     copy_eval_summary(eval_dir, out)
     page = out / "README.md"
     page.write_text("\n".join(lines) + "\n")
@@ -99,8 +105,9 @@ def _tracking_intro(summary: dict) -> list[str]:
     lines = ["", "## Tracking evaluation", "",
              f"`lwbc eval {suite['name']}`: every clip from its first frame to its end under {conditions}, "
              f"{seeds.get('seeds', '?')} seeds per clip (base seed {seeds.get('base_seed', '?')}); mean [95 % "
-             "bootstrap CI] over episodes. Success: the clip completed without a fall or lost tracking. The "
-             "evaluation's files are beside this page (summary.json, metrics.csv).", ""]
+             "bootstrap CI] over episodes. Success: the README's success rule (the clip completed with no "
+             "fall, the mean keypoint error never above 0.5 m and the heading error never above 45 degrees). "
+             "The evaluation's files are beside this page (summary.json, metrics.csv).", ""]
     return lines
 
 
