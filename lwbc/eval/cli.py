@@ -237,15 +237,15 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     if resume and run_file.is_file() and json.loads(run_file.read_text()) != identity:
         raise LwbcError(f"{out_dir} holds a different run (suite, policies, motions or commands differ); "
                         "--resume needs the same arguments, or choose another --out")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    run_file.write_text(json.dumps(identity, indent=2))
     num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, episode_commands))
     executor = None
-    if ray is not None:
+    if ray is not None:  # joined (and every node checked) before anything is written
         from lwbc.eval.distributed import RayExecutor
 
         executor = RayExecutor(ray or None, ray_workers)
     try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        run_file.write_text(json.dumps(identity, indent=2))
         rows = run_suite(cfg, clips, loaded, out_dir, resume, episode_commands, threads, command_table, executor)
     except KeyboardInterrupt:
         print(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "

@@ -240,6 +240,7 @@ def test_a_cluster_without_lwbc_is_one_error_line(inputs, tmp_path) -> None:
         assert head.poll() is None, "ray start exited: " + (tmp_path / "head.log").read_text()[-2000:]
         done = _lwbc(inputs, tmp_path / "out", "--ray", f"127.0.0.1:{port}")
         _one_error_line(done, "cannot import lwbc", "install this lwbc there")
+        assert not (tmp_path / "out").exists()
     finally:
         head.send_signal(signal.SIGTERM)
         try:
