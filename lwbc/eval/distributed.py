@@ -140,7 +140,8 @@ class EvalWorker:
         self._clips: list | None = None
         self._sources: list[dict[str, Any]] | None = None
         self._policies: dict[int, Any] = {}
-        self._folder = Path(tempfile.mkdtemp(prefix="lwbc-ray-"))
+        self._copies: Path | None = None
+        """Where checkpoints absent from this machine are written (made on first need)."""
         self.units = 0
         self.motion_library_loads = 0
         self.checkpoint_loads: dict[str, int] = {}
@@ -153,6 +154,11 @@ class EvalWorker:
             self.motion_library_loads += 1
         return self._clips
 
+    def _copy_dir(self) -> Path:
+        if self._copies is None:
+            self._copies = Path(tempfile.mkdtemp(prefix="lwbc-ray-"))
+        return self._copies
+
     def _policy(self, index: int) -> Any:
         if index not in self._policies:
             import ray
@@ -162,11 +168,11 @@ class EvalWorker:
             if self._sources is None:
                 self._sources = ray.get(self._sources_ref)
             src = self._sources[index]
-            spec = src["source"] if src["file"] is None else _local_copy(src["source"], src["file"], self._folder)
+            spec = src["source"] if src["file"] is None else _local_copy(src["source"], src["file"], self._copy_dir())
             policy = load_eval_policy(spec)
             policy.name, policy.source, policy.sha256 = src["name"], src["source"], src["sha256"]
             if src["robot"] is not None:
-                policy.robot_mjcf = _local_copy(src["robot_mjcf"], src["robot"], self._folder)
+                policy.robot_mjcf = _local_copy(src["robot_mjcf"], src["robot"], self._copy_dir())
             self._policies[index] = policy
             self.checkpoint_loads[src["name"]] = self.checkpoint_loads.get(src["name"], 0) + 1
         return self._policies[index]
@@ -186,7 +192,7 @@ class EvalWorker:
         from lwbc.eval.runner import run_batch
 
         policy, clips = self._policy(policy_index), self._clip_list()
-        with tempfile.TemporaryDirectory(dir=self._folder) as tmp:
+        with tempfile.TemporaryDirectory(prefix="lwbc-ray-") as tmp:
             mcap_dir = Path(tmp) if record else None
             with closing(run_batch(self.suite, clips, policy, batch, seed, self.threads, mcap_dir)) as ended:
                 episodes = list(ended)
@@ -199,7 +205,7 @@ class EvalWorker:
         from lwbc.eval.experiments import experiment_rows
 
         policy, clips = self._policy(policy_index), self._clip_list()
-        with tempfile.TemporaryDirectory(dir=self._folder) as tmp:
+        with tempfile.TemporaryDirectory(prefix="lwbc-ray-") as tmp:
             rows = experiment_rows(self.suite, experiment, clips, policy, Path(tmp), self.threads, commands)
             files = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir()) if p.is_file()}
         self.units += 1

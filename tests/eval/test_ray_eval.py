@@ -250,3 +250,19 @@ def test_a_cluster_without_lwbc_is_one_error_line(inputs, tmp_path) -> None:
             head.wait()
         log.close()
         shutil.rmtree(session, ignore_errors=True)
+
+
+def test_a_worker_without_the_checkpoint_file_loads_a_copy_of_its_bytes(tmp_path) -> None:
+    """On another machine the driver's path is missing (or holds other bytes): the worker writes the
+    bytes it was sent under the same file name; where the same file exists it is used as it is."""
+    from lwbc.eval.distributed import _local_copy
+
+    data = b"checkpoint bytes"
+    here = tmp_path / "cvae.pt"
+    here.write_bytes(data)
+    assert _local_copy(str(here), data, tmp_path / "copies") == str(here)
+    elsewhere = Path(_local_copy(str(tmp_path / "gone" / "cvae.onnx"), data, tmp_path / "copies"))
+    assert elsewhere.name == "cvae.onnx" and elsewhere.read_bytes() == data
+    here.write_bytes(b"another checkpoint")
+    copy = Path(_local_copy(str(here), data, tmp_path / "copies"))
+    assert copy != here and copy.read_bytes() == data
