@@ -55,7 +55,7 @@ def _check_parent(path: Path, what: str) -> None:
     for parent in [path.parent, *path.parent.parents]:
         if parent.exists():
             if not parent.is_dir():
-                raise LwbcError(f"{what} {path}: {parent} is a file, not a folder")
+                raise LwbcError(f"{what} {path}: cannot write there, {parent} is a file, not a folder")
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise LwbcError(f"{what} {path}: cannot write in {parent} (permission denied)")
             return

@@ -164,7 +164,13 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
     infeasible clips out."""
     from lwbc import __version__ as lwbc_version
     from lwbc.cli import print_json
+    from lwbc.limits import MAX_FPS, check_limit
+    from lwbc.outputs import check_output_file
 
+    if fps is not None:
+        check_limit("--fps", fps, MAX_FPS, minimum=1e-3)
+    sources = sorted(Path(path).rglob("*")) if path and Path(path).is_dir() else [path, manifest]
+    check_output_file(out, "--out", (".npz",), inputs=[*sources, manifest])
     motions, failures = load_source(source, path, manifest, fps)
     motions = select_motions(motions, clips, max_clips)
     start = time.perf_counter()

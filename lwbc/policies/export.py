@@ -278,6 +278,14 @@ def run_export(policy: str, onnx_path: str | None = None, as_json: bool = False,
     G1 as MJCF (``--mjcf``: the sim2sim variant); prints what each file holds."""
     if not (onnx_path or rsl_rl_path or mjcf_path):
         raise LwbcError("nothing to export: give --onnx OUT.onnx, --rsl-rl OUT.pt and/or --mjcf OUT.xml")
+    from lwbc.outputs import check_output_file
+    from lwbc.policies.checkpoint import resolve_checkpoint
+
+    source = resolve_checkpoint(policy) if policy else None
+    for flag, out, suffixes in (("--onnx", onnx_path, (".onnx",)), ("--rsl-rl", rsl_rl_path, (".pt",)),
+                                ("--mjcf", mjcf_path, (".xml",))):
+        if out:  # before any work: never overwrite the checkpoint being exported or an unrelated file
+            check_output_file(out, flag, suffixes, inputs=[source])
     result: dict[str, Any] = {}
     if mjcf_path:
         from lwbc.robot.external import write_variant_mjcf

@@ -89,3 +89,21 @@ def test_commands_refuse_bad_outputs_before_any_work(argv_of, tmp_path, capsys) 
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("lwbc: error: ") and err.count("\n") == 1, err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+@pytest.mark.parametrize("argv_of", [
+    lambda d: ["export", "--policy", "cvae", "--onnx", str(d / "plan.txt")],
+    lambda d: ["motion", "build", "--source", "builtin", "--out", str(d / "plan.txt")],
+    lambda d: ["motion", "build", "--source", "bvh", str(d), "--out", str(d / "clip.bvh")],
+    lambda d: ["motion", "build", "--source", "bvh", str(d), "--out", str(d / "lib.npz"), "--fps", "inf"],
+])
+def test_export_and_motion_build_refuse_bad_outputs(argv_of, tmp_path, capsys) -> None:
+    """export --onnx onto an unrelated file, motion build --out onto a source clip or a text file,
+    and --fps inf are one error line each; no file changes and no DIR.tmp is left behind."""
+    (tmp_path / "plan.txt").write_text("keep me\n")
+    (tmp_path / "clip.bvh").write_text("HIERARCHY\n")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    code = cli.main(argv_of(tmp_path))
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("lwbc: error: ") and err.count("\n") == 1, err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
