@@ -198,7 +198,9 @@ def load_motion_library(path: str | Path) -> MotionLibrary:
     with data:
         try:
             return _read_library(data, path)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, TypeError) as error:
+        except LwbcError:
+            raise
+        except Exception as error:  # numpy's .npy parser raises many kinds on altered bytes (SyntaxError, TokenError, ...)
             # a damaged archive (a truncated or altered member) fails while its arrays are read
             raise LwbcError(f"{path}: motion library is damaged or malformed ({type(error).__name__}: "
                             f"{str(error)[:120]})") from None

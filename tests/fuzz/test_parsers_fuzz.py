@@ -6,7 +6,7 @@ smallest input hypothesis found.
 
 from __future__ import annotations
 
-import io
+import os
 import tempfile
 from pathlib import Path
 
@@ -17,7 +17,11 @@ from hypothesis import strategies as st
 
 from lwbc.errors import LwbcError
 
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# Deterministic in the default suite (the same examples every run, so CI cannot fail by chance);
+# LWBC_FUZZ_EXAMPLES=N explores N fresh random examples per parser.
+_EXPLORE = int(os.environ.get("LWBC_FUZZ_EXAMPLES", "0"))
+FUZZ = settings(max_examples=_EXPLORE or 60, derandomize=not _EXPLORE, deadline=None, database=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
 CMU = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "cmu" / "bvh"
 
 
