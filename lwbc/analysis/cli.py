@@ -92,6 +92,16 @@ def run_replay(path: str, out: str | None = None, summary: bool = False, width: 
 
     if not summary and out is None:
         raise LwbcError("lwbc replay needs --out VIDEO.mp4 or --out FOLDER (PNG frames), or --summary")
+    if not summary:  # before reading or rendering anything (a huge frame used to surface as an OpenGL error)
+        from lwbc.limits import MAX_FPS, MAX_IMAGE_PIXELS, check_limit
+
+        check_limit("--width", width, 16384, minimum=16)
+        check_limit("--height", height, 16384, minimum=16)
+        check_limit("--width x --height (pixels)", width * height, MAX_IMAGE_PIXELS)
+        if fps is not None:
+            check_limit("--fps", fps, MAX_FPS, minimum=1e-3)
+        if max_frames is not None:
+            check_limit("--max-frames", max_frames, 10**7, minimum=1)
     rollout = replay.read_rollout(path)
     result = replay.summarize_rollout(rollout)
     if not summary:

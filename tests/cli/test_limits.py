@@ -64,3 +64,13 @@ def test_a_bad_clip_name_in_an_experiment_is_reported_before_any_episode(tmp_pat
     assert code == 2 and "'no_such_clip' is not in the motion library" in err, err
     metrics = tmp_path / "out" / "metrics.csv"
     assert not metrics.exists() or len(metrics.read_text().splitlines()) <= 1  # no episode ran
+
+
+@pytest.mark.parametrize("extra", [["--width", "100000"], ["--width", "4000", "--height", "4000"], ["--fps", "inf"],
+                                   ["--height", "0"]])
+def test_replay_render_sizes_are_checked_before_anything(extra, tmp_path, capsys) -> None:
+    """--width 100000 used to end in an OpenGL message telling the user to install EGL."""
+    code = cli.main(["replay", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "v.mp4"), *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "missing.mcap" not in err and ("limit" in err or "minimum" in err
+                                                                                  or "finite" in err), err
