@@ -1,6 +1,6 @@
 """The paper's text encoder: the open_clip ViT-B-32 text tower (512-d), from local weights only.
 
-Weights are looked up, in order: the ``weights`` argument (``--clip-weights PATH``), the
+Weights are looked up, in order: the ``weights`` argument (Python API), the
 ``LWBC_CLIP_WEIGHTS`` environment variable, then the Hugging Face cache (``HF_HUB_CACHE``) entry
 of OpenAI's ViT-B-32 as open_clip publishes it. Nothing is ever downloaded; without weights
 one :class:`~lwbc.errors.LwbcError` says where to put them.
@@ -58,13 +58,13 @@ def missing_weights_message() -> str:
     return (
         "CLIP text encoder weights not found (lwbc never downloads them). Put an open_clip ViT-B-32 "
         f"checkpoint ({' or '.join(HF_FILENAMES)} from https://huggingface.co/{HF_REPO}) on disk and "
-        f"pass --clip-weights PATH, or set {CLIP_WEIGHTS_ENV}=PATH, or place it in the Hugging Face "
-        f"cache as {cache}/{HF_FILENAMES[0]}; or use --text-encoder minilm (the offline default)")
+        f"set {CLIP_WEIGHTS_ENV}=PATH, or place it in the Hugging Face cache as {cache}/{HF_FILENAMES[0]}; "
+        "or use --encoder minilm (the offline default)")
 
 
 def resolve_clip_weights(weights: str | os.PathLike[str] | None = None) -> Path:
     """The weights file to load: the argument, else ``$LWBC_CLIP_WEIGHTS``, else the HF cache."""
-    for source, value in (("--clip-weights", weights), (CLIP_WEIGHTS_ENV, os.environ.get(CLIP_WEIGHTS_ENV))):
+    for source, value in (("the weights argument", weights), (CLIP_WEIGHTS_ENV, os.environ.get(CLIP_WEIGHTS_ENV))):
         if value:
             path = Path(value).expanduser()
             if not path.is_file():

@@ -227,5 +227,5 @@ def check_encoder_matches(checkpoint_meta: Mapping[str, Any], encoder: TextEncod
         family = str(want.get("id", "?")).split(":")[0]
         raise LwbcError(
             f"{source} was trained with text encoder {want.get('id')!r} ({want.get('dim')}-d) but the "
-            f"evaluation uses {encoder.id!r} ({encoder.dim}-d); select --text-encoder {family} "
-            f"with the same weights")
+            f"evaluation uses {encoder.id!r} ({encoder.dim}-d); it needs the {family} encoder with the "
+            f"same weights (for clip: {'LWBC_CLIP_WEIGHTS'} naming the file it was trained with)")

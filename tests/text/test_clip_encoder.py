@@ -85,14 +85,14 @@ def test_missing_weights_says_where_to_put_them(tmp_path: Path, monkeypatch: pyt
     with pytest.raises(LwbcError) as err:
         make_text_encoder("clip")
     msg = str(err.value)
-    for part in ("--clip-weights PATH", CLIP_WEIGHTS_ENV, str(tmp_path), HF_REPO.replace("/", "--"),
-                 "never downloads", "--text-encoder minilm"):
+    for part in (CLIP_WEIGHTS_ENV, str(tmp_path), HF_REPO.replace("/", "--"),
+                 "never downloads", "--encoder minilm"):
         assert part in msg
 
 
 def test_missing_file_is_named(tmp_path: Path) -> None:
-    """A wrong --clip-weights path is reported as such, not as a loader traceback."""
-    with pytest.raises(LwbcError, match=r"nope\.pt: CLIP weights file not found \(given by --clip-weights\)"):
+    """A wrong weights path is reported as such, not as a loader traceback."""
+    with pytest.raises(LwbcError, match=r"nope\.pt: CLIP weights file not found \(given by the weights argument\)"):
         make_text_encoder("clip", weights=tmp_path / "nope.pt")
 
 

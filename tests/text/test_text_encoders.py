@@ -79,8 +79,8 @@ def test_encoder_mismatch_message_names_both() -> None:
     """Evaluating a student with another encoder must fail before producing nonsense actions."""
     meta = {"kind": "cvae", "source": "runs/cvae.pt", "text_encoder": {"id": "minilm:all-MiniLM-L6-v2", "dim": 384}}
     with pytest.raises(LwbcError, match=r"runs/cvae.pt was trained with text encoder 'minilm:all-MiniLM-L6-v2' "
-                                        r"\(384-d\) but the evaluation uses 'hashing:64' \(64-d\); select "
-                                        r"--text-encoder minilm"):
+                                        r"\(384-d\) but the evaluation uses 'hashing:64' \(64-d\); it needs the "
+                                        r"minilm encoder"):
         check_encoder_matches(meta, HashingEncoder(64))
     check_encoder_matches({"text_encoder": {"id": "hashing:64", "dim": 64}}, HashingEncoder(64))
 
