@@ -97,17 +97,18 @@ def test_page_shows_robot_and_controls_in_chromium(rollout_file: Path, tmp_path:
     proc = _serve([str(rollout_file)], port)
     shot, image, dom = tmp_path / "view.png", None, ""
     try:
-        for _ in range(3):  # a loaded machine can take the screenshot before the page has drawn: try again
+        for _ in range(8):  # a loaded machine can take the screenshot before the page has drawn: try again
             subprocess.run([CHROMIUM, *CHROMIUM_FLAGS, f"--screenshot={shot}", f"http://127.0.0.1:{port}"],
                            capture_output=True, timeout=120, check=False)
             image = imageio.imread(shot)
             if robot_pixels(image) > 1500:
                 break
-        for _ in range(3):
+        for _ in range(8):  # the panel arrives over the page's websocket: a busy machine may need more tries
             dom = subprocess.run([CHROMIUM, *CHROMIUM_FLAGS, "--dump-dom", f"http://127.0.0.1:{port}"],
                                  capture_output=True, text=True, timeout=120, check=False).stdout
             if all(text in dom for text in PAGE_TEXTS):
                 break
+            time.sleep(2.0)
     finally:
         proc.terminate()
         proc.wait(timeout=30)

@@ -219,7 +219,11 @@ def test_a_cluster_without_lwbc_is_one_error_line(inputs, tmp_path) -> None:
     hide = tmp_path / "hide"
     hide.mkdir()
     (hide / "sitecustomize.py").write_text("import sys\nsys.modules['lwbc'] = None  # as if lwbc were not installed\n")
+    # Ray's own fixed defaults (dashboard agent 52365, dashboard 8265, client 10001) must not be the GCS port
     port = _free_port()
+    while port in (52365, 8265, 10001, 6379):
+        port = _free_port()
+    agent_port = _free_port()
     env = dict(os.environ, PYTHONPATH=str(hide), RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0",
                RAY_GRACEFUL_SHUTDOWN_DRAIN_TIMEOUT_S="0")
     ray_cli = Path(sys.executable).with_name("ray")
@@ -228,6 +232,7 @@ def test_a_cluster_without_lwbc_is_one_error_line(inputs, tmp_path) -> None:
     log = (tmp_path / "head.log").open("w")
     head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", "--port", str(port), "--node-ip-address",
                              "127.0.0.1", "--num-cpus", "1", "--include-dashboard", "false", "--disable-usage-stats",
+                             "--dashboard-agent-listen-port", str(agent_port),
                              "--temp-dir", str(session)], env=env, stdout=log, stderr=log, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
