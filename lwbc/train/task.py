@@ -329,13 +329,18 @@ class TrackingTask:
 
     def step(self, action: np.ndarray) -> StepResult:
         """Apply residual actions (N, 27), return observation, reward, terminations and log."""
-        return self.step_targets(self.targets_from_action(np.asarray(action, dtype=np.float64)))
+        reference = self.next_reference_joint_pos()  # looked up once per step, not again in step_targets
+        targets = np.clip(reference + self.action_scale * np.asarray(action, dtype=np.float64),
+                          self.joint_lo, self.joint_hi)
+        return self.step_targets(targets, reference)
 
-    def step_targets(self, targets: np.ndarray) -> StepResult:
-        """Apply absolute PD targets (N, 27) (e.g. a student's), then as :meth:`step`."""
+    def step_targets(self, targets: np.ndarray, reference_joint_pos: np.ndarray | None = None) -> StepResult:
+        """Apply absolute PD targets (N, 27) (e.g. a student's), then as :meth:`step`
+        (``reference_joint_pos``: the next reference angles, when the caller already has them)."""
         targets = np.clip(np.asarray(targets, dtype=np.float64), self.joint_lo, self.joint_hi)
         applied = targets - self.home
-        residual = (targets - self.next_reference_joint_pos()) / self.action_scale
+        reference = self.next_reference_joint_pos() if reference_joint_pos is None else reference_joint_pos
+        residual = (targets - reference) / self.action_scale
         info = self.sim.step(targets)
         self.time_s += self.dt_s
         self.episode_time_s += self.dt_s
