@@ -45,7 +45,7 @@ def _policy_pairs(names_a: list[str], names_b: list[str], dir_a: Path, dir_b: Pa
 
 def compare_results(dir_a: str | Path, dir_b: str | Path) -> Comparison:
     """Paired differences (B - A) of every metric both folders computed, per experiment."""
-    from lwbc.analysis.report import read_result
+    from lwbc.eval.results import read_result
 
     a, b = read_result(dir_a), read_result(dir_b)
     suite_a, suite_b = a.summary.get("suite", {}), b.summary.get("suite", {})
@@ -83,7 +83,7 @@ def compare_results(dir_a: str | Path, dir_b: str | Path) -> Comparison:
 
 def comparison_markdown(comparison: Comparison) -> str:
     """The comparison as a markdown document (one table)."""
-    from lwbc.analysis.report import format_ci, markdown_table
+    from lwbc.analysis.tables import format_ci, markdown_table
 
     t = comparison.table
     view = pd.DataFrame({

@@ -11,24 +11,17 @@ note, so a smoke or tracking run gets a short report and a paper run the full on
 from __future__ import annotations
 
 import datetime as dt
-import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from lwbc.analysis.tables import aggregate, ci_frame, format_ci, markdown_table
 from lwbc.errors import LwbcError
-from lwbc.eval.stats import bootstrap_mean_ci
+from lwbc.eval.results import ResultFolder, read_result
+from lwbc.eval.suite import GENERALIZATION_CATEGORIES
 
-BASE_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficulty", "seed", "command", "steps",
-                                 "terminated", "metric", "value")
-EXTRA_COLUMNS: tuple[str, ...] = ("experiment", "category")
-"""Columns added for the paper's experiments; files written before them are read as ``tracking``."""
-FAILURE_COLUMNS: tuple[str, ...] = ("failure_reason", "failure_time_s")
-"""Columns added with failure reasons; older files read a failed episode's reason as ``unknown``."""
-GENERALIZATION_CATEGORIES: tuple[str, ...] = ("similar", "moderate", "different")
 PAPER_UNSEEN: dict[str, tuple[float, float, float]] = {"CLIP+CVAE": (80.92, 69.58, 54.62),
                                                        "CLIP+MLP": (80.62, 64.20, 50.28)}
 """The paper's "Motion Quality Metric on unseen commands" (%, similar / moderate / different)."""
@@ -39,114 +32,6 @@ PAPER_ABLATION: dict[str, tuple[str, str, str]] = {"CVAE": ("96.2 %", "99.10 %",
 """The paper's ablation table (motion quality, stability, imitation loss)."""
 IMITATION_LOSS_KEYS: tuple[str, ...] = ("final_imitation_loss", "imitation_loss")
 """``train_config`` keys (first found wins) holding a student's final imitation loss."""
-
-
-@dataclass(frozen=True)
-class ResultFolder:
-    """A result folder as read from disk."""
-
-    path: Path
-    summary: dict[str, Any]
-    rows: pd.DataFrame
-    """``metrics.csv`` with ``experiment`` and ``category`` always present."""
-
-    @property
-    def suite_name(self) -> str:
-        """Name of the suite that produced the folder."""
-        return str(self.summary.get("suite", {}).get("name", "?"))
-
-    @property
-    def policies(self) -> list[dict[str, Any]]:
-        """The ``summary.json`` policy records (name, kind, source, sha256, text_encoder)."""
-        return list(self.summary.get("policies", []))
-
-    def artifact(self, policy: str, name: str) -> Path | None:
-        """``artifacts/<policy slug>/<name>`` when the file exists, else None."""
-        from lwbc.eval.runner import file_stem
-
-        path = self.path / "artifacts" / file_stem(policy) / name
-        return path if path.is_file() else None
-
-    def artifacts(self, name: str) -> list[tuple[str, Path]]:
-        """(policy, path) of every policy that has ``artifacts/<policy>/<name>``."""
-        found = [(p["name"], self.artifact(p["name"], name)) for p in self.policies]
-        return [(policy, path) for policy, path in found if path is not None]
-
-
-def read_metrics_csv(path: Path) -> pd.DataFrame:
-    """``metrics.csv`` as a frame; old files without ``experiment``/``category`` read as tracking."""
-    try:
-        rows = pd.read_csv(path, keep_default_na=False, dtype={"command": str, "item": str, "clip": str,
-                                                               "experiment": str, "category": str,
-                                                               "difficulty": str, "episode": str,
-                                                               "failure_reason": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as err:
-        raise LwbcError(f"{path}: cannot read the metrics file ({err})") from err
-    from lwbc.eval.results import normalise_rows
-
-    columns = tuple(rows.columns)
-    if columns not in (BASE_COLUMNS, BASE_COLUMNS + EXTRA_COLUMNS, BASE_COLUMNS + FAILURE_COLUMNS + EXTRA_COLUMNS):
-        raise LwbcError(f"{path}: not a metrics file of lwbc eval: columns {list(columns)}, expected "
-                        f"{list(BASE_COLUMNS)} optionally followed by {list(FAILURE_COLUMNS)} and "
-                        f"{list(EXTRA_COLUMNS)}")
-    rows = normalise_rows(rows, path)
-    rows["experiment"] = rows["experiment"].replace("", "tracking")
-    rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
-    rows["seed"] = pd.to_numeric(rows["seed"], errors="coerce").fillna(-1).astype(int)
-    rows["terminated"] = rows["terminated"].astype(str).str.lower().isin(("true", "1"))
-    return rows
-
-
-def read_result(result_dir: str | Path) -> ResultFolder:
-    """Read and check a result folder (``summary.json`` + ``metrics.csv``)."""
-    path = Path(result_dir)
-    summary_path, csv_path = path / "summary.json", path / "metrics.csv"
-    if not path.is_dir() or not (summary_path.exists() or csv_path.exists() or (path / "run.json").exists()):
-        raise LwbcError(f"{path}: not a result folder of lwbc eval (no summary.json, metrics.csv or run.json); "
-                        "make one with: lwbc eval SUITE --policy CKPT --out DIR")
-    if not summary_path.is_file():
-        raise LwbcError(f"{summary_path}: missing; the evaluation did not finish (rerun the same lwbc eval "
-                        "command with --resume to finish it and write summary.json)")
-    if not csv_path.is_file():
-        raise LwbcError(f"{csv_path}: missing; a result folder holds metrics.csv next to summary.json")
-    try:
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise LwbcError(f"{summary_path}: not valid JSON ({err})") from err
-    if not isinstance(summary, dict) or "suite" not in summary or "policies" not in summary:
-        raise LwbcError(f"{summary_path}: not a summary of lwbc eval (needs the keys 'suite' and 'policies')")
-    return ResultFolder(path, summary, read_metrics_csv(csv_path))
-
-
-def format_ci(mean: float, low: float, high: float, percent: bool = False, digits: int = 3) -> str:
-    """``mean [low, high]`` (percent: values x 100 with one decimal and a % sign); "n/a" for NaN or None.
-
-    None is how ``summary.json`` stores an aggregate without values (e.g. a paired difference of a
-    metric no episode defined)."""
-    if mean is None or not np.isfinite(mean):
-        return "n/a"
-    if low is None or high is None:
-        low = high = float("nan")
-    if percent:
-        return f"{100 * mean:.1f} % [{100 * low:.1f}, {100 * high:.1f}]"
-    return f"{mean:.{digits}g} [{low:.{digits}g}, {high:.{digits}g}]"
-
-
-def aggregate(values: pd.Series | np.ndarray, percent: bool = False) -> str:
-    """Bootstrap mean [95 % CI] of some episodes' values as table text."""
-    agg = bootstrap_mean_ci(np.asarray(values, np.float64))
-    return format_ci(agg.mean, agg.ci_low, agg.ci_high, percent)
-
-
-def markdown_table(frame: pd.DataFrame) -> str:
-    """A GitHub markdown table of ``frame`` (index dropped; cells as text, '|' escaped)."""
-    def cell(value: object) -> str:
-        return str(value).replace("|", "\\|").replace("\n", " ")
-
-    head = "| " + " | ".join(cell(c) for c in frame.columns) + " |"
-    rule = "|" + "|".join("---" for _ in frame.columns) + "|"
-    body = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
-    return "\n".join([head, rule, *body])
 
 
 def imitation_loss(record: dict[str, Any]) -> str:
@@ -269,16 +154,6 @@ def ablation_table(result: ResultFolder) -> tuple[pd.DataFrame, list[str]]:
     return pd.DataFrame(columns), notes
 
 
-def _ci_frame(rows: pd.DataFrame, metric: str, group_col: str) -> pd.DataFrame:
-    """policy x group bootstrap aggregates of one metric, for the bar figures."""
-    out = []
-    for (policy, group), g in rows[rows["metric"] == metric].groupby(["policy", group_col], sort=False):
-        agg = bootstrap_mean_ci(g["value"].to_numpy())
-        out.append({"policy": policy, group_col: group, "mean": agg.mean, "ci_low": agg.ci_low,
-                    "ci_high": agg.ci_high})
-    return pd.DataFrame(out, columns=["policy", group_col, "mean", "ci_low", "ci_high"])
-
-
 def paper_tables_section(result: ResultFolder) -> list[str]:
     """The paper's unseen-commands and ablation tables, ours side by side with the paper's numbers."""
     from lwbc.analysis.plots import plot_metric_bars
@@ -288,7 +163,7 @@ def paper_tables_section(result: ResultFolder) -> list[str]:
     if table is None:
         lines += ["_Not in this result folder (no `generalization` experiment)._", ""]
     else:
-        png = plot_metric_bars(_ci_frame(_experiment(result, "generalization"), "motion_quality", "category"),
+        png = plot_metric_bars(ci_frame(_experiment(result, "generalization"), "motion_quality", "category"),
                                "category", result.path / "unseen_commands.png", "Motion quality on unseen commands",
                                "motion quality (%)", scale=100.0)
         lines += [markdown_table(table), "", "Ours: mean [95 % bootstrap CI] over episodes.", "",
@@ -301,7 +176,8 @@ def paper_tables_section(result: ResultFolder) -> list[str]:
 def latent_section(result: ResultFolder) -> list[str]:
     """Latent-structure numbers and the t-SNE figure per CVAE policy with ``latents.npz``."""
     from lwbc.analysis.plots import plot_tsne
-    from lwbc.analysis.tsne import STANDING_S, embed_latents, latent_structure, read_latents, subsample
+    from lwbc.analysis.tsne import STANDING_S, embed_latents, latent_structure, subsample
+    from lwbc.eval.latent import read_latents
 
     lines = ["## Latent structure", ""]
     found = result.artifacts("latents.npz")
@@ -458,10 +334,6 @@ def build_report(result_dir: str | Path) -> Path:
     return out
 
 
-__all__ = ["BASE_COLUMNS", "EXTRA_COLUMNS", "FAILURE_COLUMNS", "GENERALIZATION_CATEGORIES", "PAPER_UNSEEN",
-           "PAPER_ABLATION",
-           "IMITATION_LOSS_KEYS", "ResultFolder", "read_metrics_csv", "read_result", "format_ci", "aggregate",
-           "markdown_table", "imitation_loss", "header_section", "unseen_commands_table", "ablation_table",
-           "paper_tables_section",
-           "latent_section", "interpolation_section", "transitions_section", "comparisons_section",
-           "build_report"]
+__all__ = ["PAPER_UNSEEN", "PAPER_ABLATION", "IMITATION_LOSS_KEYS", "imitation_loss", "header_section",
+           "unseen_commands_table", "ablation_table", "paper_tables_section", "latent_section",
+           "interpolation_section", "transitions_section", "comparisons_section", "build_report"]

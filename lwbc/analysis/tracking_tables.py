@@ -15,7 +15,7 @@ import pandas as pd
 from lwbc.eval.stats import bootstrap_mean_ci
 
 if TYPE_CHECKING:
-    from lwbc.analysis.report import ResultFolder
+    from lwbc.eval.results import ResultFolder
 
 HEADLINE_METRICS: tuple[str, ...] = ("success", "motion_quality", "keypoint_error_mm", "root_pos_error_m",
                                      "root_yaw_error_deg", "contact_agreement", "push_count")
@@ -33,7 +33,7 @@ def metric_label(metric: str) -> str:
 
 
 def _cell(values: pd.Series | np.ndarray, percent: bool) -> str:
-    from lwbc.analysis.report import format_ci
+    from lwbc.analysis.tables import format_ci
 
     agg = bootstrap_mean_ci(np.asarray(values, np.float64))
     return format_ci(agg.mean, agg.ci_low, agg.ci_high, percent)
@@ -118,7 +118,7 @@ def failures_by_clip(result: ResultFolder) -> pd.DataFrame | None:
 def tracking_section(result: ResultFolder) -> list[str]:
     """Headline table per difficulty, the failure-reason table, every metric, and a bar figure."""
     from lwbc.analysis.plots import plot_metric_bars
-    from lwbc.analysis.report import _ci_frame, markdown_table
+    from lwbc.analysis.tables import ci_frame, markdown_table
 
     table = tracking_table(result)
     if table is None:
@@ -138,7 +138,7 @@ def tracking_section(result: ResultFolder) -> list[str]:
         lines += ["## Tracking metrics (all clips)", "", markdown_table(full), ""]
     rows = _tracking(result)
     metric = "motion_quality" if (rows["metric"] == "motion_quality").any() else str(rows["metric"].iloc[0])
-    png = plot_metric_bars(_ci_frame(rows, metric, "difficulty"), "difficulty", result.path / "tracking.png",
+    png = plot_metric_bars(ci_frame(rows, metric, "difficulty"), "difficulty", result.path / "tracking.png",
                            f"Tracking: {metric_label(metric)} per difficulty", metric_label(metric))
     return lines + [f"![tracking]({png.name})", ""]
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -201,10 +200,11 @@ def runs_encoder(run: dict[str, Any]) -> str:
     return (run.get("encoder") or {}).get("id", "unknown")
 
 
-def run_training_report(kind: str, runs: list[str], eval_dir: str | list[str], out: str, shipped: str | None = None,
-                        as_json: bool = False) -> int:
-    """CLI entry: ``teacher --run DIR`` or ``students --run NAME=DIR ...`` with ``--eval DIR``, or
-    ``progress --run DIR --eval DIR [--eval DIR ...]`` (one folder per evaluated snapshot); ``--out DIR``."""
+def write_training_report(kind: str, runs: list[str], eval_dir: str | list[str], out: str,
+                          shipped: str | None = None) -> dict[str, Any]:
+    """``teacher --run DIR`` or ``students --run NAME=DIR ...`` with ``--eval DIR``, or ``progress --run
+    DIR --eval DIR [--eval DIR ...]`` (one folder per evaluated snapshot); ``--out DIR``. Returns the
+    page written and its figures."""
     evals = [eval_dir] if isinstance(eval_dir, str) else list(eval_dir)
     if kind != "progress":
         if len(evals) != 1:
@@ -233,12 +233,7 @@ def run_training_report(kind: str, runs: list[str], eval_dir: str | list[str], o
     else:
         raise LwbcError(f"unknown report kind {kind!r}; valid: teacher, students, progress")
     figures = sorted(p.name for p in page.parent.glob("*.png"))
-    print(f"wrote {page}", file=sys.stderr if as_json else sys.stdout)
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json({"report": str(page), "figures": figures})
-    return 0
+    return {"report": str(page), "figures": figures}
 
 
 def copy_eval_summary(eval_dir: str | Path, out_dir: str | Path) -> None:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import errno
 import socket
-import sys
 import threading
 import time
 from pathlib import Path
@@ -202,7 +201,8 @@ def view_live(policy: str, text: str, host: str = "127.0.0.1", port: int = 8080,
     from lwbc.eval.ghost import CommandGhost
     from lwbc.eval.provenance import encoder_for
     from lwbc.eval.rollout import _default_references
-    from lwbc.policies.checkpoint import load_policy, read_checkpoint, resolve_checkpoint
+    from lwbc.policies.checkpoint import read_checkpoint, resolve_checkpoint
+    from lwbc.policies.loading import load_policy
     from lwbc.sim.batch import BatchedSim, make_sim_cfg
 
     path = resolve_checkpoint(policy)
@@ -268,31 +268,4 @@ def view_live(policy: str, text: str, host: str = "127.0.0.1", port: int = 8080,
     return {"policy": str(path), "url": f"http://{host}:{port}", "simulated_s": state["t"]}
 
 
-def run_view(path: str | None = None, policy: str | None = None, text: str | None = None, host: str = "127.0.0.1",
-             port: int = 8080, seconds: float | None = None, as_json: bool = False, start_s: float = 0.0) -> int:
-    """``lwbc view FILE.mcap`` or ``lwbc view --policy CKPT --text "..."``: serve the web viewer."""
-    if (path is None) == (policy is None):
-        raise LwbcError("lwbc view needs a rollout FILE.mcap, or --policy CKPT --text '...' for live play (not both)")
-    if path is not None and text is not None:
-        raise LwbcError("--text goes with --policy (live play); a recorded rollout has its own commands")
-    if seconds is not None and not seconds > 0:
-        raise LwbcError(f"--seconds must be > 0, got {seconds}")
-    if path is not None:
-        from lwbc.analysis.replay import read_rollout
-
-        read_rollout(path)  # a missing or foreign file fails before a server starts
-        check_port_free(host, port)
-        print(f"serving {path} on http://{host}:{port} (Ctrl-C to stop)", file=sys.stderr, flush=True)
-        result = view_rollout(path, host=host, port=port, serve_s=seconds, start_s=start_s)
-    else:
-        check_port_free(host, port)
-        print(f"live play of {policy} on http://{host}:{port} (Ctrl-C to stop)", file=sys.stderr, flush=True)
-        result = view_live(policy, text or "", host=host, port=port, serve_s=seconds)  # type: ignore[arg-type]
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    return 0
-
-
-__all__ = ["SPEEDS", "ROBOT_RGB", "check_port_free", "RobotNodes", "KeypointNodes", "view_rollout", "view_live", "run_view"]
+__all__ = ["SPEEDS", "ROBOT_RGB", "check_port_free", "RobotNodes", "KeypointNodes", "view_rollout", "view_live"]

@@ -299,7 +299,7 @@ class RayExecutor:
         """Run a suite's unfinished batches (``pending``: (policy index, batch index, episodes)) and its
         experiments still to run; rows into ``out_dir/metrics.csv`` as in a local run."""
         from lwbc.eval.experiments import experiment_csv, pending_experiments
-        from lwbc.eval.runner import CSV_COLUMNS, append_csv, episode_csv, file_stem
+        from lwbc.eval.results import CSV_COLUMNS, append_csv, episode_csv, file_stem
 
         csv_path = out_dir / "metrics.csv"
         have = set(zip(done["policy"], done["episode"], done["metric"]))

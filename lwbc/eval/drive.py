@@ -23,9 +23,34 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.eval.policies import EvalPolicy, StudentEval
-from lwbc.eval.rollout import is_fallen
 from lwbc.sim.randomization import RandomizationCfg
 from lwbc.train.task import TaskCfg, TrackingTask
+
+FALL_HEIGHT_M: float = TaskCfg.fall_height_m
+"""Pelvis height below which the robot counts as fallen in a free rollout (the tracking task's threshold)."""
+MAX_TILT_GRAVITY_Z: float = TaskCfg.max_tilt_gravity_z
+"""Base-frame gravity z above which the robot counts as fallen (tilted past 60 degrees)."""
+
+
+def is_fallen(base_pos_w: np.ndarray, base_quat_wxyz: np.ndarray) -> np.ndarray:
+    """(T,) fallen flags from pelvis positions (T, 3) and orientations (T, 4, wxyz)."""
+    quat = np.asarray(base_quat_wxyz, np.float64)
+    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    # z of the world's down direction seen in the base frame: -(1 - 2 (x^2 + y^2))
+    gravity_z_b = -(1.0 - 2.0 * (quat[..., 1] ** 2 + quat[..., 2] ** 2))
+    return (np.asarray(base_pos_w)[..., 2] < FALL_HEIGHT_M) | (gravity_z_b > MAX_TILT_GRAVITY_Z)
+
+
+def fall_onsets(fallen: np.ndarray) -> np.ndarray:
+    """(T,) True where the robot goes from upright to fallen (fallen at the first step is an onset)."""
+    f = np.asarray(fallen, bool)
+    return f & ~np.concatenate([[False], f[:-1]])
+
+
+def count_falls(fallen: np.ndarray) -> int:
+    """Number of upright-to-fallen transitions."""
+    return int(np.sum(fall_onsets(fallen)))
+
 
 Controller = Callable[[int, TrackingTask], tuple[np.ndarray, "np.ndarray | None"]]
 
@@ -258,6 +283,6 @@ def first_fall_steps(fallen: np.ndarray) -> np.ndarray:
     return np.where(any_fall, np.argmax(f, axis=1) + 1, f.shape[1])
 
 
-__all__ = ["Controller", "Trace", "make_free_task", "rollout", "policy_controller", "StudentAdapter",
+__all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "is_fallen", "fall_onsets", "count_falls", "Controller", "Trace", "make_free_task", "rollout", "policy_controller", "StudentAdapter",
            "jerk_per_step", "action_rate_per_step", "yaw_of", "to_heading_frame", "no_perturbations", "steps_for",
            "clip_index_of", "experiment_rows", "first_fall_steps"]

@@ -23,7 +23,7 @@ the artifacts.
 
 from __future__ import annotations
 
-import sys
+import logging
 from collections.abc import Callable
 from pathlib import Path
 
@@ -33,6 +33,8 @@ from lwbc.eval import generalization, interpolation, latent, stability, transiti
 from lwbc.eval.drive import StudentAdapter, no_perturbations
 from lwbc.eval.policies import EvalPolicy, StudentEval
 from lwbc.eval.suite import EXPERIMENT_TABLES, SuiteCfg
+
+log = logging.getLogger(__name__)
 
 SEED_OFFSET: dict[str, int] = {"generalization": 1000, "interpolation": 2000, "latent": 3000,
                                "transitions": 4000, "stability": 5000}
@@ -67,7 +69,7 @@ def planned_rows(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPoli
 
 def _runner(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPolicy, artifact_dir: Path, threads: int,
             commands: tuple[tuple[str, str, str], ...] | None) -> Callable[[], list[dict[str, object]]]:
-    from lwbc.eval.runner import make_suite_randomization
+    from lwbc.eval.planning import make_suite_randomization
 
     cfg, where = getattr(suite, experiment), suite.source_path or suite.name
     rand = make_suite_randomization(suite) if cfg.perturbed else no_perturbations()
@@ -92,7 +94,7 @@ def pending_experiments(suite: SuiteCfg, clips: list, policies: list[EvalPolicy]
     ``have`` holds the (policy, episode, metric) rows already in ``metrics.csv``; an experiment is
     done when every planned row is there and its artifact exists (experiments' episode ids carry
     the experiment's prefix, so one experiment's rows never complete another's)."""
-    from lwbc.eval.runner import file_stem
+    from lwbc.eval.results import file_stem
 
     out = []
     for p, policy in enumerate(policies):
@@ -129,13 +131,13 @@ def run_experiments(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], ou
                     columns: tuple[str, ...], threads: int = 0,
                     commands: tuple[tuple[str, str, str], ...] | None = None) -> None:
     """Run the suite's experiment tables for every policy, appending rows to ``out_dir/metrics.csv``."""
-    from lwbc.eval.runner import append_csv, file_stem
+    from lwbc.eval.results import append_csv, file_stem
 
     csv_path = out_dir / "metrics.csv"
     have = set(zip(done["policy"], done["episode"], done["metric"])) if len(done) else set()
     for p, experiment in pending_experiments(suite, clips, policies, out_dir, have, commands):
         policy = policies[p]
-        print(f"eval {suite.name}: {experiment} for {policy.name}", file=sys.stderr)
+        log.info(f"eval {suite.name}: {experiment} for {policy.name}")
         rows = experiment_rows(suite, experiment, clips, policy, out_dir / "artifacts" / file_stem(policy.name),
                                threads, commands)
         text = experiment_csv(rows, policy.name, experiment, have, columns)

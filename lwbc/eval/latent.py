@@ -23,6 +23,8 @@ Standing-phase samples are excluded from the category metrics because all comman
 
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +38,87 @@ from lwbc.sim.randomization import RandomizationCfg
 
 METRICS: tuple[str, ...] = ("silhouette", "knn_accuracy", "standing_distance")
 MIRROR_METRIC = "mirror_distance"
+DEFAULT_COMMANDS: tuple[tuple[str, str], ...] = (
+    ("a person walks forward", "walk"), ("a person walks forward slowly", "walk"),
+    ("a person walks backward", "walk"), ("a person raises the left hand", "raise_left"),
+    ("a person waves the left hand", "raise_left"), ("a person raises the right hand", "raise_right"),
+    ("a person waves the right hand", "raise_right"), ("a person claps", "clap"),
+    ("a person claps above the head", "clap"))
+LATENT_KEYS: tuple[str, ...] = ("mu", "command_index", "time_s", "commands", "categories", "mirror_of")
+
+
+@dataclass(frozen=True)
+class Latents:
+    """Latent means collected over rollouts (the ``latents.npz`` contract)."""
+
+    mu: np.ndarray
+    """(M, Z) CVAE means."""
+    command_index: np.ndarray
+    """(M,) which command each mean was produced under."""
+    time_s: np.ndarray
+    """(M,) time within its episode."""
+    commands: list[str]
+    categories: list[str]
+    mirror_of: list[int]
+    """Index of each command's mirror command, -1 if none."""
+
+    def save(self, path: str | Path) -> Path:
+        """Write the arrays with ``np.savez`` (no pickles)."""
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(out, mu=self.mu.astype(np.float32), command_index=self.command_index.astype(np.int64),
+                 time_s=self.time_s.astype(np.float64), commands=np.array(self.commands, dtype=str),
+                 categories=np.array(self.categories, dtype=str), mirror_of=np.array(self.mirror_of, np.int64))
+        return out
+
+
+def read_latents(path: str | Path) -> Latents:
+    """Read and check a ``latents.npz`` file."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in LATENT_KEYS if k not in data.files]
+            if missing:
+                raise LwbcError(f"{path}: not a latents file: missing {', '.join(missing)} "
+                                f"(expected {', '.join(LATENT_KEYS)})")
+            arrays = {k: data[k] for k in LATENT_KEYS}
+    except (OSError, ValueError) as err:
+        raise LwbcError(f"{path}: cannot read the latents file ({err})") from err
+    mu, idx, k = arrays["mu"], arrays["command_index"].astype(np.int64), len(arrays["commands"])
+    if mu.ndim != 2 or idx.shape != (len(mu),) or arrays["time_s"].shape != (len(mu),):
+        raise LwbcError(f"{path}: mu must be (M, Z) with command_index and time_s (M,), got {mu.shape}, "
+                        f"{idx.shape}, {arrays['time_s'].shape}")
+    if len(arrays["categories"]) != k or len(arrays["mirror_of"]) != k or (len(idx) and not 0 <= idx.min()
+                                                                           <= idx.max() < k):
+        raise LwbcError(f"{path}: commands, categories and mirror_of must have one entry per command ({k}) "
+                        "and command_index must index them")
+    return Latents(mu.astype(np.float64), idx, arrays["time_s"].astype(np.float64),
+                   [str(c) for c in arrays["commands"]], [str(c) for c in arrays["categories"]],
+                   [int(m) for m in arrays["mirror_of"]])
+
+
+def _swap_sides(text: str) -> str:
+    return re.sub(r"\b(left|right)\b", lambda m: "right" if m.group(1) == "left" else "left", text)
+
+
+def mirror_indices(commands: list[str]) -> list[int]:
+    """For each command, the index of the command with left and right swapped (-1 if there is none)."""
+    lookup = {c: i for i, c in enumerate(commands)}
+    return [lookup.get(_swap_sides(c), -1) if _swap_sides(c) != c else -1 for c in commands]
+
+
+def command_category(text: str) -> str:
+    """A command's motion category by keyword: walk, raise_left, raise_right, clap, or other."""
+    words = set(re.findall(r"[a-z]+", text.lower()))
+    if words & {"clap", "claps", "clapping"}:
+        return "clap"
+    for side in ("left", "right"):
+        if side in words and words & {"hand", "hands", "arm", "arms", "raise", "raises", "wave", "waves", "lift"}:
+            return f"raise_{side}"
+    if words & {"walk", "walks", "walking", "run", "runs", "jog", "jogs", "step", "steps", "forward", "backward"}:
+        return "walk"
+    return "other"
+
+
 
 
 def per_sample_silhouette(mu: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -151,11 +234,10 @@ def run_latent(cfg: LatentCfg, clips: list, policy: EvalPolicy, seed: int, rando
             values[MIRROR_METRIC] = float(np.linalg.norm(episode_centroids[w] - target) / scale)
         rows += experiment_rows(f"latent:{texts[k]}#s{s}", texts[k], clips[start].name, str(clips[start].difficulty),
                                s, texts[k], int(survived[w]), bool(trace.fallen[w].any()), cats[k], values)
-    artifact_dir.mkdir(parents=True, exist_ok=True)
-    np.savez(artifact_dir / "latents.npz", mu=mu.astype(np.float32), command_index=command.astype(np.int64),
-             time_s=time_s, commands=np.array(texts), categories=np.array(cats), mirror_of=mirror_of)
+    Latents(mu, command, time_s, texts, cats, [int(m) for m in mirror_of]).save(artifact_dir / "latents.npz")
     return rows
 
 
-__all__ = ["METRICS", "MIRROR_METRIC", "per_sample_silhouette", "knn_correct", "mirror_reflection", "reflect",
+__all__ = ["METRICS", "MIRROR_METRIC", "DEFAULT_COMMANDS", "LATENT_KEYS", "Latents", "read_latents", "mirror_indices",
+           "command_category", "per_sample_silhouette", "knn_correct", "mirror_reflection", "reflect",
            "mean_intercentroid_distance", "episode_ids", "metrics_of", "run_latent"]

@@ -218,7 +218,8 @@ def check_contract(meta: dict[str, Any]) -> None:
 
 def load_eval_policy(spec: str) -> EvalPolicy:
     """A checkpoint path, shipped name, ``.onnx`` export or test policy name as an :class:`EvalPolicy`."""
-    from lwbc.policies.checkpoint import KINDS, load_policy, read_checkpoint, resolve_checkpoint
+    from lwbc.policies.checkpoint import KINDS, read_checkpoint, resolve_checkpoint
+    from lwbc.policies.loading import load_policy
 
     if spec.startswith("test:"):
         classes = {"test:reference": ReferencePolicy, "test:stand": HomePolicy, "test:home": HomePolicy,
@@ -227,7 +228,7 @@ def load_eval_policy(spec: str) -> EvalPolicy:
             raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))
         return classes[spec](spec, spec, None)
     if spec.endswith(".onnx"):
-        from lwbc.policies.export import read_onnx_meta
+        from lwbc.policies.onnx_runtime import read_onnx_meta
 
         meta = read_onnx_meta(spec)
         path = Path(spec)

@@ -1,4 +1,6 @@
-"""``metrics.csv`` of a result folder: its columns, its rows, and reading it back (old files too).
+"""The result folder of ``lwbc eval``, written and read here only: ``metrics.csv`` (its columns, its
+rows, appending them, reading them back, old files too) and reading a finished folder
+(``summary.json`` + ``metrics.csv``: :func:`read_result`) for the reports.
 
 One row per (policy, episode, metric). The episode's columns repeat on each of its rows:
 ``terminated`` (the episode failed the success rule), ``failure_reason`` ('' when it succeeded,
@@ -13,8 +15,11 @@ its time ``nan``).
 
 from __future__ import annotations
 
+import json
+import re
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
@@ -22,7 +27,7 @@ from lwbc.errors import LwbcError
 
 if TYPE_CHECKING:
     from lwbc.eval.episode import Failure
-    from lwbc.eval.runner import Episode
+    from lwbc.eval.planning import Episode
 
 CSV_COLUMNS: tuple[str, ...] = ("policy", "episode", "item", "clip", "difficulty", "seed", "command",
                                 "steps", "terminated", "metric", "value", "failure_reason", "failure_time_s",
@@ -46,6 +51,23 @@ def episode_rows(policy_name: str, episode: Episode, steps: int, failure: Failur
             "steps": steps, "terminated": bool(failure), "experiment": "tracking", "category": "",
             "failure_reason": failure.reason, "failure_time_s": failure.time_s}
     return [{**base, "metric": name, "value": float(value)} for name, value in values.items()]
+
+
+def file_stem(text: str) -> str:
+    """``text`` as a portable file name part (clip, command or policy names may hold any character)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "unnamed"
+
+
+def episode_csv(policy_name: str, episode: Episode, steps: int, failure: Failure, values: dict[str, float]) -> str:
+    """The ``metrics.csv`` lines of one finished tracking episode, exactly as they are appended."""
+    rows = pd.DataFrame(episode_rows(policy_name, episode, steps, failure, values), columns=list(CSV_COLUMNS))
+    return rows.to_csv(header=False, index=False, na_rep="nan")
+
+
+def append_csv(csv_path: Path, text: str) -> None:
+    """Append lines made by :func:`episode_csv` (or an experiment's) to ``metrics.csv``."""
+    with csv_path.open("a", encoding="utf-8", newline="") as file:
+        file.write(text)
 
 
 def normalise_rows(rows: pd.DataFrame, source: object) -> pd.DataFrame:
@@ -94,5 +116,80 @@ def read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
     return pd.concat([track[complete], other]).drop_duplicates(["policy", "episode", "metric"])
 
 
+@dataclass(frozen=True)
+class ResultFolder:
+    """A result folder as read from disk."""
+
+    path: Path
+    summary: dict[str, Any]
+    rows: pd.DataFrame
+    """``metrics.csv`` with ``experiment`` and ``category`` always present."""
+
+    @property
+    def suite_name(self) -> str:
+        """Name of the suite that produced the folder."""
+        return str(self.summary.get("suite", {}).get("name", "?"))
+
+    @property
+    def policies(self) -> list[dict[str, Any]]:
+        """The ``summary.json`` policy records (name, kind, source, sha256, text_encoder)."""
+        return list(self.summary.get("policies", []))
+
+    def artifact(self, policy: str, name: str) -> Path | None:
+        """``artifacts/<policy slug>/<name>`` when the file exists, else None."""
+        path = self.path / "artifacts" / file_stem(policy) / name
+        return path if path.is_file() else None
+
+    def artifacts(self, name: str) -> list[tuple[str, Path]]:
+        """(policy, path) of every policy that has ``artifacts/<policy>/<name>``."""
+        found = [(p["name"], self.artifact(p["name"], name)) for p in self.policies]
+        return [(policy, path) for policy, path in found if path is not None]
+
+
+def read_result_rows(path: Path) -> pd.DataFrame:
+    """``metrics.csv`` as a report reads it: strictly one of the known column sets, values numeric, seeds
+    integers, ``terminated`` boolean; old files without ``experiment``/``category`` read as tracking."""
+    try:
+        rows = pd.read_csv(path, keep_default_na=False, dtype={"command": str, "item": str, "clip": str,
+                                                               "experiment": str, "category": str,
+                                                               "difficulty": str, "episode": str,
+                                                               "failure_reason": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError) as err:
+        raise LwbcError(f"{path}: cannot read the metrics file ({err})") from err
+    columns = tuple(rows.columns)
+    if columns not in (LEGACY_CSV_COLUMNS, PRE_FAILURE_CSV_COLUMNS, CSV_COLUMNS):
+        raise LwbcError(f"{path}: not a metrics file of lwbc eval: columns {list(columns)}, expected "
+                        f"{list(LEGACY_CSV_COLUMNS)} optionally followed by {list(CSV_COLUMNS[11:13])} and "
+                        f"{list(CSV_COLUMNS[13:])}")
+    rows = normalise_rows(rows, path)
+    rows["experiment"] = rows["experiment"].replace("", "tracking")
+    rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
+    rows["seed"] = pd.to_numeric(rows["seed"], errors="coerce").fillna(-1).astype(int)
+    rows["terminated"] = rows["terminated"].astype(str).str.lower().isin(("true", "1"))
+    return rows
+
+
+def read_result(result_dir: str | Path) -> ResultFolder:
+    """Read and check a result folder (``summary.json`` + ``metrics.csv``)."""
+    path = Path(result_dir)
+    summary_path, csv_path = path / "summary.json", path / "metrics.csv"
+    if not path.is_dir() or not (summary_path.exists() or csv_path.exists() or (path / "run.json").exists()):
+        raise LwbcError(f"{path}: not a result folder of lwbc eval (no summary.json, metrics.csv or run.json); "
+                        "make one with: lwbc eval SUITE --policy CKPT --out DIR")
+    if not summary_path.is_file():
+        raise LwbcError(f"{summary_path}: missing; the evaluation did not finish (rerun the same lwbc eval "
+                        "command with --resume to finish it and write summary.json)")
+    if not csv_path.is_file():
+        raise LwbcError(f"{csv_path}: missing; a result folder holds metrics.csv next to summary.json")
+    try:
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise LwbcError(f"{summary_path}: not valid JSON ({err})") from err
+    if not isinstance(summary, dict) or "suite" not in summary or "policies" not in summary:
+        raise LwbcError(f"{summary_path}: not a summary of lwbc eval (needs the keys 'suite' and 'policies')")
+    return ResultFolder(path, summary, read_result_rows(csv_path))
+
+
 __all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "PRE_FAILURE_CSV_COLUMNS", "UNKNOWN_REASON", "episode_rows",
-           "normalise_rows", "read_metrics_csv", "read_done"]
+           "file_stem", "episode_csv", "append_csv",
+           "normalise_rows", "read_metrics_csv", "read_done", "ResultFolder", "read_result_rows", "read_result"]

@@ -33,6 +33,7 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, resolve_family
+from lwbc.eval.drive import FALL_HEIGHT_M, MAX_TILT_GRAVITY_Z, count_falls, fall_onsets, is_fallen
 from lwbc.eval.ghost import CommandGhost
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.plan import Plan
@@ -42,36 +43,11 @@ from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.randomization import make_randomization_cfg
 from lwbc.text.encoders import TextEncoder, check_encoder_matches
 from lwbc.train.rewards import compute_keypoint_tracking
-from lwbc.train.task import TaskCfg
 
-FALL_HEIGHT_M: float = TaskCfg.fall_height_m
-"""Pelvis height below which the robot counts as fallen (the tracking task's threshold)."""
-MAX_TILT_GRAVITY_Z: float = TaskCfg.max_tilt_gravity_z
-"""Base-frame gravity z above which the robot counts as fallen (tilted past 60 degrees)."""
 DEFAULT_TEXT_RATE_HZ = 10.0
 FIDELITY_KEYS: tuple[str, ...] = ("family", "family_source", "family_caption", "family_similarity", "signature",
                                   "command_fidelity", "fidelity_passed", "reference_clip", "checks")
 """Keys command fidelity adds to a run summary (per command; ``command_fidelity`` also overall)."""
-
-
-def is_fallen(base_pos_w: np.ndarray, base_quat_wxyz: np.ndarray) -> np.ndarray:
-    """(T,) fallen flags from pelvis positions (T, 3) and orientations (T, 4, wxyz)."""
-    quat = np.asarray(base_quat_wxyz, np.float64)
-    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
-    # z of the world's down direction seen in the base frame: -(1 - 2 (x^2 + y^2))
-    gravity_z_b = -(1.0 - 2.0 * (quat[..., 1] ** 2 + quat[..., 2] ** 2))
-    return (np.asarray(base_pos_w)[..., 2] < FALL_HEIGHT_M) | (gravity_z_b > MAX_TILT_GRAVITY_Z)
-
-
-def fall_onsets(fallen: np.ndarray) -> np.ndarray:
-    """(T,) True where the robot goes from upright to fallen (fallen at the first step is an onset)."""
-    f = np.asarray(fallen, bool)
-    return f & ~np.concatenate([[False], f[:-1]])
-
-
-def count_falls(fallen: np.ndarray) -> int:
-    """Number of upright-to-fallen transitions."""
-    return int(np.sum(fall_onsets(fallen)))
 
 
 def summarize_steps(time_s: np.ndarray, qpos: np.ndarray, targets_rad: np.ndarray, joint_vel: np.ndarray,

@@ -32,13 +32,12 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
 import sys
 from collections.abc import Iterator
 from contextlib import closing
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import pandas as pd
@@ -50,96 +49,29 @@ from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy, reference_state
 from lwbc.eval.provenance import file_sha256
-from lwbc.eval.results import CSV_COLUMNS, LEGACY_CSV_COLUMNS, episode_rows, read_done, read_metrics_csv
+from lwbc.eval.planning import Episode, batches, make_suite_randomization, plan_episodes
+from lwbc.eval.results import (
+    CSV_COLUMNS, LEGACY_CSV_COLUMNS, append_csv, episode_csv, episode_rows, file_stem, read_done, read_metrics_csv,
+)
 from lwbc.eval.suite import SuiteCfg
 from lwbc.robot.g1 import make_g1_cfg
-from lwbc.sim.randomization import TERMS, RandomizationCfg, make_randomization_cfg
+from lwbc.sim.randomization import RandomizationCfg
 from lwbc.train.task import TaskCfg, TrackingTask
 
-if TYPE_CHECKING:
-    from lwbc.eval.distributed import RayExecutor
+
+
+class SuiteExecutor(Protocol):
+    """Runs a suite's unfinished (policy, batch) units elsewhere (:class:`lwbc.eval.distributed.RayExecutor`)."""
+
+    def run_suite(self, suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, pending: list,
+                  finished: set, done: pd.DataFrame, command_table: tuple | None, bar: object) -> None:
+        """Run the units, appending their rows to ``out_dir/metrics.csv`` as they finish."""
 
 _TRAINING_TERMINATIONS_OFF: dict[str, float] = {
     "fall_height_m": -math.inf, "max_tilt_gravity_z": math.inf, "max_keypoint_err_m": math.inf,
     "max_keypoint_height_err_m": math.inf,
 }
 """Training-task thresholds that can never trigger (set where the task config has the field)."""
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One planned episode."""
-
-    episode_id: str
-    """Unique within the suite: ``<item>#s<seed>``."""
-    item: str
-    """The clip name or the command text."""
-    clip_index: int
-    """Index of the clip it starts from (and, for clip episodes, is scored against)."""
-    clip: str
-    difficulty: str
-    seed: int
-    """Seed index (0 .. seeds - 1)."""
-    command: str
-    """Text command for students (a clip's first caption; '' when the clip has none)."""
-    steps: int
-    """Planned length in control steps."""
-
-
-def make_suite_randomization(suite: SuiteCfg) -> RandomizationCfg:
-    """The suite's perturbations as a randomisation config (push range scaled by ``push_scale``)."""
-    p = suite.perturbations
-    disable = tuple(t for t in TERMS if t != "push") if not p.randomization else ()
-    if not p.pushes:
-        disable += ("push",)
-    low, high = RandomizationCfg().push_vel_m_per_s
-    mid, half = (low + high) / 2.0, (high - low) / 2.0
-    return make_randomization_cfg(enabled=True, scale=p.randomization_scale, disable=disable,
-                                  push_vel_m_per_s=(mid - p.push_scale * half, mid + p.push_scale * half),
-                                  push_interval_s=p.push_interval_s)
-
-
-def plan_episodes(suite: SuiteCfg, clips: list, dt_s: float, commands: list[str] | None = None) -> list[Episode]:
-    """Every episode of the suite, seed-major, in a fixed order."""
-    ep = suite.episodes
-    names = [c.name for c in clips]
-    where = suite.source_path or suite.name
-    suite.check_clips(names)  # every table's clips, before the first episode (not when its experiment starts)
-
-    def clip_index(name: str) -> int:
-        if name not in names:
-            shown = ", ".join(names[:20]) + (" ..." if len(names) > 20 else "")
-            raise LwbcError(f"{where}: clip {name!r} is not in the motion library; clips: {shown}")
-        return names.index(name)
-
-    def first_caption(i: int) -> str:
-        captions = getattr(clips[i], "captions", ()) or ()
-        return str(captions[0]) if len(captions) else ""
-
-    fixed_steps = max(1, int(round(ep.length_s / dt_s))) if ep.length_s > 0 else 0
-    if ep.source == "clips":
-        if commands:
-            raise LwbcError("--commands applies to suites whose [episodes] source is 'commands'; "
-                            f"{where} runs clips")
-        items = [(names[i], i, first_caption(i)) for i in map(clip_index, ep.clips or names)]
-    else:
-        texts = list(commands) if commands else list(ep.commands)
-        if not texts:
-            raise LwbcError(f"{where}: a 'commands' suite needs commands (in [episodes] commands or --commands FILE)")
-        start = clip_index(ep.start_clip) if ep.start_clip else 0
-        items = [(text, start, text) for text in texts]
-    out = []
-    for seed in range(ep.seeds):
-        for item, i, command in items:
-            duration_s = (len(clips[i].joint_pos) - 1) / float(clips[i].fps)
-            steps = fixed_steps or max(1, int(math.ceil(duration_s / dt_s - 1e-9)))
-            out.append(Episode(f"{item}#s{seed}", item, i, names[i], str(clips[i].difficulty), seed, command, steps))
-    return out
-
-
-def batches(episodes: list[Episode], max_worlds: int) -> list[list[Episode]]:
-    """Consecutive batches of at most ``max_worlds`` episodes (batch k gets seed base_seed + k)."""
-    return [episodes[i:i + max_worlds] for i in range(0, len(episodes), max_worlds)]
 
 
 def make_eval_task_cfg(num_envs: int, seed: int, threads: int, randomization: RandomizationCfg,
@@ -155,11 +87,6 @@ def make_eval_task_cfg(num_envs: int, seed: int, threads: int, randomization: Ra
     return TaskCfg(num_envs=num_envs, seed=seed, threads=threads, randomization=randomization,
                    episode_length_s=1e9, curriculum=False, terminate=False, **off,
                    **(overrides or {}))  # type: ignore[arg-type]
-
-
-def file_stem(text: str) -> str:
-    """``text`` as a portable file name part (clip, command or policy names may hold any character)."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "unnamed"
 
 
 def episode_mcap_path(mcap_dir: Path, episode: Episode, source: str) -> Path:
@@ -299,22 +226,10 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
         task.close()
 
 
-def episode_csv(policy_name: str, episode: Episode, steps: int, failure: Failure, values: dict[str, float]) -> str:
-    """The ``metrics.csv`` lines of one finished tracking episode, exactly as they are appended."""
-    rows = pd.DataFrame(episode_rows(policy_name, episode, steps, failure, values), columns=list(CSV_COLUMNS))
-    return rows.to_csv(header=False, index=False, na_rep="nan")
-
-
-def append_csv(csv_path: Path, text: str) -> None:
-    """Append lines made by :func:`episode_csv` (or an experiment's) to ``metrics.csv``."""
-    with csv_path.open("a", encoding="utf-8", newline="") as file:
-        file.write(text)
-
-
 def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir: Path, resume: bool,
               commands: list[str] | None = None, threads: int = 0,
               command_table: tuple[tuple[str, str, str], ...] | None = None,
-              executor: RayExecutor | None = None) -> pd.DataFrame:
+              executor: SuiteExecutor | None = None) -> pd.DataFrame:
     """Run every episode for every policy; append rows to ``out_dir/metrics.csv`` as episodes end.
 
     With ``resume`` the episodes already in ``metrics.csv`` are kept and only the rest run (a
@@ -366,4 +281,4 @@ def run_suite(suite: SuiteCfg, clips: list, policies: list[EvalPolicy], out_dir:
 __all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "read_metrics_csv", "Episode", "make_eval_task_cfg",
            "make_suite_randomization", "plan_episodes", "batches", "episode_metrics", "file_stem",
            "episode_mcap_path", "EpisodeRecorder", "run_batch", "episode_rows", "episode_csv", "append_csv",
-           "run_suite"]
+           "run_suite", "SuiteExecutor"]

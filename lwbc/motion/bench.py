@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
@@ -112,26 +111,3 @@ def bench_retarget(include_cmu: bool = True, num_dof: int = 27) -> dict:
         "cmu_included": "cmu" in sources, "cmu_dir": str(cmu_folder()) if "cmu" in sources else None,
         "clips": rows, "failures": [f.as_dict() for f in failures],
     }
-
-
-def run_bench_retarget(as_json: bool = False, include_cmu: bool = True) -> int:
-    """Entry point of ``lwbc bench retarget``."""
-    from lwbc.cli import print_json
-
-    print("retargeting the benchmark set (single-threaded)...", file=sys.stderr)
-    summary = bench_retarget(include_cmu)
-    if as_json:
-        print_json(summary)
-        return 0
-    for source, agg in summary["sources"].items():
-        print(f"{source:8s} {agg['num_clips']:3d} clips {agg['num_frames']:6d} frames "
-              f"{agg['frames_per_s']:7.0f} frames/s  mean kp err {agg['mean_keypoint_err_m'] * 100:.2f} cm  "
-              f"max {agg['max_keypoint_err_m'] * 100:.1f} cm  slide {agg['mean_foot_slide_m_per_s']:.3f} m/s  "
-              f"limit violations {agg['joint_limit_violations']}")
-    print(f"total    {summary['num_clips']:3d} clips {summary['num_frames']:6d} frames "
-          f"{summary['frames_per_s']:7.0f} frames/s  mean kp err {summary['mean_keypoint_err_m'] * 100:.2f} cm")
-    print(f"CMU clips: {'included from ' + summary['cmu_dir'] if summary['cmu_included'] else 'not included'}"
-          + ("" if summary["cmu_included"] or not include_cmu else f" (set {CMU_ENV} to a folder with manifest.json)"))
-    for f in summary["failures"]:
-        print(f"lwbc: skipped {f['clip']} ({f['stage']} failed): {f['error']}", file=sys.stderr)
-    return 0

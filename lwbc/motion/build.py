@@ -10,6 +10,7 @@ header, each infeasible clip is named on stderr, and ``--strict`` leaves infeasi
 from __future__ import annotations
 
 import dataclasses
+import logging
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -24,6 +25,8 @@ from lwbc.motion.library import MotionClip, MotionLibrary, load_motion_library
 from lwbc.motion.retarget import G1Retargeter, RetargetCfg, RetargetResult, make_retarget_cfg
 from lwbc.motion.skeleton import HumanMotion
 from lwbc.robot.joints import KEYPOINT_NAMES
+
+log = logging.getLogger(__name__)
 
 SOURCES: tuple[str, ...] = ("builtin", "bvh", "humanml3d")
 RETARGET_ERRORS = (LwbcError, ValueError, FloatingPointError, np.linalg.LinAlgError)
@@ -156,14 +159,13 @@ def _frame_weighted(clips: Sequence[MotionClip], key: str) -> float:
     return float(np.sum(frames * [c.stats[key] for c in clips]) / frames.sum())
 
 
-def run_motion_build(source: str, path: str | None, out: str, manifest: str | None = None, num_dof: int = 27,
-                     fps: float | None = None, as_json: bool = False, clips: str | None = None,
-                     max_clips: int | None = None, strict: bool = False) -> int:
-    """Entry point of ``lwbc motion build``: every clip is checked for feasibility (the report goes
-    into the library header, one line per infeasible clip to stderr); ``strict`` leaves the
-    infeasible clips out."""
+def build_library_file(source: str, path: str | None, out: str, manifest: str | None = None, num_dof: int = 27,
+                       fps: float | None = None, clips: str | None = None, max_clips: int | None = None,
+                       strict: bool = False) -> dict:
+    """``lwbc motion build``: load, retarget and write a library; every clip is checked for
+    feasibility (the report goes into the library header, one warning per infeasible clip to the
+    progress log); ``strict`` leaves the infeasible clips out. Returns the build summary."""
     from lwbc import __version__ as lwbc_version
-    from lwbc.cli import print_json
     from lwbc.limits import MAX_FPS, check_limit
     from lwbc.outputs import check_output_file
 
@@ -180,18 +182,18 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
     failures += retarget_failures
     wall_s = time.perf_counter() - start
     for f in failures:
-        print(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}", file=sys.stderr)
+        log.warning(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}")
     if library is None:
         raise LwbcError(f"no clip could be retargeted ({len(failures)} failures; first: "
                         f"{failures[0].clip}: {failures[0].error})" if failures else "the source holds no motions")
     trimmed = [{"clip": c.name, "blend_in_frames": int(c.source["blend_in_frames"])}
                for c in library.clips if c.source.get("blend_in_frames")]
     for t in trimmed:
-        print(f"lwbc: {t['clip']}: trimmed {t['blend_in_frames']} blend-in frames after the T-pose", file=sys.stderr)
+        log.warning(f"lwbc: {t['clip']}: trimmed {t['blend_in_frames']} blend-in frames after the T-pose")
     infeasible = [{"clip": c.name, "failed": c.check["failed"]} for c in library.clips if not c.check["feasible"]]
     for bad in infeasible:
         action = "left out" if strict else "kept"
-        print(f"lwbc: infeasible {bad['clip']} ({action}): {'; '.join(bad['failed'])}", file=sys.stderr)
+        log.warning(f"lwbc: infeasible {bad['clip']} ({action}): {'; '.join(bad['failed'])}")
     if strict and infeasible:
         kept = tuple(c for c in library.clips if c.check["feasible"])
         if not kept:
@@ -210,13 +212,15 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
         "num_infeasible": len(infeasible), "infeasible": infeasible, "strict": strict,
         "left_out": [b["clip"] for b in infeasible] if strict else [], "blend_in_trimmed": trimmed,
     }
-    if as_json:
-        print_json(summary)
-    else:
-        print(f"wrote {written}: {summary['num_clips']} clips, {frames} frames ({summary['duration_s']:.1f} s), "
-              f"mean keypoint error {summary['mean_keypoint_err_m'] * 100:.2f} cm, "
-              f"{len(failures)} skipped, {len(infeasible)} infeasible" + (" (left out)" if strict else ""))
-    return 0
+    return summary
+
+
+def build_summary_line(summary: dict) -> str:
+    """The one line ``lwbc motion build`` prints without ``--json``."""
+    return (f"wrote {summary['out']}: {summary['num_clips']} clips, {summary['num_frames']} frames "
+            f"({summary['duration_s']:.1f} s), mean keypoint error {summary['mean_keypoint_err_m'] * 100:.2f} cm, "
+            f"{len(summary['failures'])} skipped, {summary['num_infeasible']} infeasible"
+            + (" (left out)" if summary["strict"] else ""))
 
 
 def library_table(library: MotionLibrary, caption_chars: int = 60) -> str:
@@ -238,24 +242,16 @@ def verdict(clip: MotionClip) -> str:
     return "feasible" if clip.check["feasible"] else "infeasible"
 
 
-def run_motion_info(path: str, as_json: bool = False) -> int:
-    """Entry point of ``lwbc motion info``."""
-    from lwbc.cli import print_json
-
+def library_info(path: str) -> tuple[dict, MotionLibrary]:
+    """``lwbc motion info``: the library's header and per-clip facts, and the library."""
     library = load_motion_library(path)
     duration = sum(c.duration_s for c in library.clips)
-    if as_json:
-        print_json({
-            "path": str(Path(path)), "format_version": library.format_version, "num_dof": library.num_dof,
-            "fps": library.fps, "num_clips": len(library), "num_frames": sum(c.num_frames for c in library.clips),
-            "duration_s": duration,
-            "clips": [{"name": c.name, "num_frames": c.num_frames, "duration_s": c.duration_s,
-                       "captions": list(c.captions), "difficulty": c.difficulty,
-                       "mean_keypoint_err_m": c.stats.get("mean_keypoint_err_m"), "verdict": verdict(c),
-                       "failed": c.check.get("failed", [])} for c in library.clips],
-        })
-        return 0
-    print(f"{path}: motion library v{library.format_version}, {library.num_dof} DoF, {library.fps:g} fps, "
-          f"{len(library)} clips, {duration:.1f} s")
-    print(library_table(library))
-    return 0
+    return {
+        "path": str(Path(path)), "format_version": library.format_version, "num_dof": library.num_dof,
+        "fps": library.fps, "num_clips": len(library), "num_frames": sum(c.num_frames for c in library.clips),
+        "duration_s": duration,
+        "clips": [{"name": c.name, "num_frames": c.num_frames, "duration_s": c.duration_s,
+                   "captions": list(c.captions), "difficulty": c.difficulty,
+                   "mean_keypoint_err_m": c.stats.get("mean_keypoint_err_m"), "verdict": verdict(c),
+                   "failed": c.check.get("failed", [])} for c in library.clips],
+    }, library

@@ -300,7 +300,7 @@ def load_bvh(path: str | Path, *, fps: float | None = None, scale_m: float | Non
     if difficulty is not None:
         check_difficulty(difficulty, where)
     clip = parse_bvh(path)
-    flavour, roles = match_flavour(clip.skeleton, where)
+    flavour, roles = match_flavour(clip.skeleton.names, where)
     scale = flavour.scale_m if scale_m is None else float(scale_m)
     drop_tpose = flavour.tpose_first_frame if tpose_frame is None else tpose_frame
     frames, lines = (clip.frames[1:], clip.line_numbers[1:]) if drop_tpose else (clip.frames, clip.line_numbers)

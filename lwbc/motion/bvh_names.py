@@ -13,13 +13,10 @@ Flavours, recognised by joint names (case-insensitive, see ``FLAVOURS``):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from lwbc.errors import LwbcError
-
-if TYPE_CHECKING:
-    from lwbc.motion.bvh import BvhSkeleton
 
 CMU_SCALE_M = 0.056444
 """Metres per CMU length unit ((1/0.45) inch)."""
@@ -73,13 +70,14 @@ FLAVOURS: tuple[BvhFlavour, ...] = (
 """The supported naming flavours, in the order ties are broken."""
 
 
-def match_flavour(skeleton: BvhSkeleton, where: str) -> tuple[BvhFlavour, dict[str, int]]:
-    """The flavour whose table maps most joints, with canonical role -> BVH joint index.
+def match_flavour(names: Sequence[str], where: str) -> tuple[BvhFlavour, dict[str, int]]:
+    """The flavour whose table maps most of a skeleton's joint ``names``, with canonical role -> BVH
+    joint index.
 
     Raises when even the best flavour lacks a required joint, listing what is missing and the
     file's joints that no table knows.
     """
-    index = {n.lower(): i for i, n in enumerate(skeleton.names)}
+    index = {n.lower(): i for i, n in enumerate(names)}
     best, best_found = FLAVOURS[0], {}
     for flavour in FLAVOURS:
         found = {role: index[c.lower()] for role, cands in flavour.joints.items()
@@ -89,7 +87,7 @@ def match_flavour(skeleton: BvhSkeleton, where: str) -> tuple[BvhFlavour, dict[s
     missing = [role for role in best.joints if role not in best_found]
     if missing:
         known = {c.lower() for f in FLAVOURS for cands in f.joints.values() for c in cands}
-        unknown = [n for n in skeleton.names if n.lower() not in known and "_end" not in n]
+        unknown = [n for n in names if n.lower() not in known and "_end" not in n]
         wanted = "; ".join(f"{role}: {' or '.join(best.joints[role])}" for role in missing)
         raise LwbcError(f"{where}: unknown joint names, cannot map the skeleton to the canonical joints. "
                         f"Closest flavour {best.name!r} lacks {wanted}. Unmapped joints in the file: "

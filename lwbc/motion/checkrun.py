@@ -9,7 +9,7 @@ holds. The command exits 0 whether or not every clip is feasible; ``all_feasible
 
 from __future__ import annotations
 
-import sys
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +18,8 @@ from lwbc.errors import LwbcError
 from lwbc.motion.check import CheckCfg, FeasibilityChecker, joint_speed_limit, thresholds
 from lwbc.motion.library import MotionLibrary, load_motion_library
 
+log = logging.getLogger(__name__)
+
 
 def load_library_arg(lib: str) -> MotionLibrary:
     """The library named on the command line: a file, or ``builtin`` built in memory."""
@@ -25,7 +27,7 @@ def load_library_arg(lib: str) -> MotionLibrary:
         from lwbc.motion.build import build_motion_library
         from lwbc.motion.builtin import builtin_motions
 
-        print("retargeting the built-in library ...", file=sys.stderr)
+        log.info("retargeting the built-in library ...")
         library, failures = build_motion_library(builtin_motions(), check=False)
         if library is None or failures:
             raise LwbcError(f"the built-in library failed to build: {failures[0].clip}: {failures[0].error}"
@@ -120,11 +122,10 @@ def plot_clip(checker: FeasibilityChecker, clip, out: Path) -> Path:
     return out
 
 
-def run_motion_check(lib: str, as_json: bool = False, plot_dir: str | None = None) -> int:
-    """Entry point of ``lwbc motion check``."""
+def check_library(lib: str, plot_dir: str | None = None) -> tuple[dict, CheckCfg]:
+    """The feasibility report of every clip of ``lib`` (plots into ``plot_dir`` when given) and the
+    thresholds it was judged by."""
     import dataclasses
-
-    from lwbc.cli import print_json
 
     library = load_library_arg(lib)
     checker = FeasibilityChecker(library.num_dof)
@@ -134,13 +135,13 @@ def run_motion_check(lib: str, as_json: bool = False, plot_dir: str | None = Non
         for clip, report in zip(library.clips, reports):
             target = Path(plot_dir) / f"{clip.name}.png"
             plots.append(str(plot_clip(checker, dataclasses.replace(clip, check=report), target)))
-    summary = {"library": lib, **summarise(reports, checker.cfg), "plots": plots, "clips": reports}
-    if as_json:
-        print_json(summary)
-        return 0
-    print(report_table(reports, checker.cfg))
-    print(f"{summary['num_feasible']} of {summary['num_clips']} clips feasible. {threshold_line(checker.cfg)}")
-    for r in reports:
-        if not r["feasible"]:
-            print(f"{r['clip']}: " + "; ".join(r["failed"]))
-    return 0
+    return {"library": lib, **summarise(reports, checker.cfg), "plots": plots, "clips": reports}, checker.cfg
+
+
+def check_report_text(summary: dict, cfg: CheckCfg) -> str:
+    """The human-readable report: the table, the count of feasible clips, each failing clip's reasons."""
+    reports = summary["clips"]
+    lines = [report_table(reports, cfg),
+             f"{summary['num_feasible']} of {summary['num_clips']} clips feasible. {threshold_line(cfg)}"]
+    lines += [f"{r['clip']}: " + "; ".join(r["failed"]) for r in reports if not r["feasible"]]
+    return "\n".join(lines)

@@ -18,7 +18,7 @@ times ``steps`` (>= 1000) steps with ``time.perf_counter`` under ``torch.inferen
 
 from __future__ import annotations
 
-import sys
+import logging
 import tempfile
 import time
 from collections.abc import Callable
@@ -32,6 +32,8 @@ from lwbc.errors import LwbcError, choices_message
 from lwbc.policies.checkpoint import make_contract, make_meta
 from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS, StudentPolicy, make_student, make_student_cfg, num_params
 from lwbc.text.encoders import HashingEncoder
+
+log = logging.getLogger(__name__)
 
 BENCH_TEXT = "wave the right hand while walking forward"
 TEXT_DIM = 384  # the default (MiniLM) embedding size; the encoder itself is not timed
@@ -77,7 +79,8 @@ def bench_student(arch: str, preset: str, steps: int = 1000, warmup: int = 200, 
 
 def bench_onnx_student(arch: str, preset: str, steps: int = 1000, warmup: int = 200, seed: int = 0) -> dict[str, Any]:
     """Control-step latency (ms) of the ONNX export run by onnxruntime on one thread."""
-    from lwbc.policies.export import export_onnx, load_onnx_policy
+    from lwbc.policies.export import export_onnx
+    from lwbc.policies.onnx_runtime import load_onnx_policy
 
     policy, encoder = make_bench_student(arch, preset, seed)
     with tempfile.TemporaryDirectory() as tmp:
@@ -90,9 +93,9 @@ def bench_onnx_student(arch: str, preset: str, steps: int = 1000, warmup: int = 
     return {"p50_ms": p50, "p99_ms": p99}
 
 
-def run_bench_policy(arch: str = "cvae", preset: str = "paper", as_json: bool = False, steps: int = 1000,
-                     warmup: int = 200, onnx: bool = True) -> int:
-    """``lwbc bench policy``: every arch x preset on one thread, plus ONNX Runtime for the requested one."""
+def bench_policy(arch: str = "cvae", preset: str = "paper", steps: int = 1000, warmup: int = 200,
+                 onnx: bool = True) -> dict[str, Any]:
+    """Every arch x preset on one thread, plus ONNX Runtime for the requested one; the JSON-ready result."""
     if arch not in STUDENT_ARCHS:
         raise LwbcError(choices_message("arch", arch, STUDENT_ARCHS))
     if preset not in PRESET_NAMES:
@@ -106,24 +109,26 @@ def run_bench_policy(arch: str = "cvae", preset: str = "paper", as_json: bool = 
                                   "text_dim": TEXT_DIM}
         for a in STUDENT_ARCHS:
             for p in PRESET_NAMES:
-                print(f"timing {a} {p} ...", file=sys.stderr)
+                log.info(f"timing {a} {p} ...")
                 numbers = bench_student(a, p, steps, warmup)
                 result.update({f"{a}_{p}_{k}": v for k, v in numbers.items()})
         for key in ("p50_ms", "p99_ms", "forward_p50_ms", "forward_p99_ms"):
             result[key] = result[f"{arch}_{preset}_{key}"]
         if onnx:
-            print(f"timing {arch} {preset} through onnxruntime ...", file=sys.stderr)
+            log.info(f"timing {arch} {preset} through onnxruntime ...")
             result.update({f"ort_{k}": v for k, v in bench_onnx_student(arch, preset, steps, warmup).items()})
     finally:
         torch.set_num_threads(threads)
+    return result
+
+
+def policy_bench_lines(result: dict[str, Any]) -> list[str]:
+    """One line per arch x preset: control-step and full-forward latency, parameter count."""
+    lines = []
     for a in STUDENT_ARCHS:
         for p in PRESET_NAMES:
             c = f"{a}_{p}"
-            print(f"{c:13s} step p50 {result[c + '_p50_ms']:.3f} ms  p99 {result[c + '_p99_ms']:.3f} ms | "
-                  f"forward p50 {result[c + '_forward_p50_ms']:.3f} ms  p99 {result[c + '_forward_p99_ms']:.3f} ms"
-                  f" | {result[c + '_params']:,} params", file=sys.stderr)
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    return 0
+            lines.append(f"{c:13s} step p50 {result[c + '_p50_ms']:.3f} ms  p99 {result[c + '_p99_ms']:.3f} ms | "
+                         f"forward p50 {result[c + '_forward_p50_ms']:.3f} ms  p99 {result[c + '_forward_p99_ms']:.3f} ms"
+                         f" | {result[c + '_params']:,} params")
+    return lines

@@ -71,7 +71,7 @@ def gains_for(joint_names: tuple[str, ...], leg_natural_freq_hz: float) -> tuple
 
 def deployment_metadata(meta: Mapping[str, Any], inputs: list[str]) -> dict[str, str]:
     """The deployment keys (module docstring) of a checkpoint's metadata, for graph ``inputs``."""
-    from lwbc.policies.checkpoint import contract_of
+    from lwbc.policies.contract import contract_of
 
     contract = contract_of(meta)
     kp, kd, effort = gains_for(contract.joint_names, contract.leg_natural_freq_hz)

@@ -20,8 +20,8 @@ scale, control period, observation names and layouts, text encoder) are listed i
 from __future__ import annotations
 
 import json
+import logging
 import os
-import sys
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -32,14 +32,16 @@ import torch
 from torch import nn
 
 from lwbc.errors import LwbcError
-from lwbc.policies.checkpoint import build_module, contract_of, read_checkpoint
-from lwbc.policies.students import StudentPolicyBase
-from lwbc.policies.teacher import TeacherPolicyBase
-from lwbc.text.encoders import TextEncoder
+from lwbc.policies.checkpoint import read_checkpoint
+from lwbc.policies.contract import contract_of
+from lwbc.policies.loading import build_module
+from lwbc.policies.onnx_runtime import META_PROP, _residual, io_names, open_session
+
+log = logging.getLogger(__name__)
 
 OPSET = 18
 PARITY_TOL = 1e-5
-META_PROP = "lwbc_meta"
+
 
 
 class _TargetsGraph(nn.Module):
@@ -79,19 +81,6 @@ class _CvaeGraph(_TargetsGraph):
 _GRAPHS: dict[str, type[_TargetsGraph]] = {"teacher": _TeacherGraph, "mlp": _MlpGraph, "cvae": _CvaeGraph}
 
 
-def _residual(meta: Mapping[str, Any]) -> bool:
-    return meta["kind"] == "teacher" and contract_of(meta).action_offset == "reference_joint_pos"
-
-
-def io_names(meta: Mapping[str, Any]) -> tuple[list[str], list[str]]:
-    """(input names, output names) of the exported graph for a checkpoint kind."""
-    if meta["kind"] == "teacher":
-        inputs = ["teacher_state", "reference"] + (["reference_joint_pos"] if _residual(meta) else [])
-        return inputs, ["joint_pos_target"]
-    outputs = ["joint_pos_target", "latent"] if meta["kind"] == "cvae" else ["joint_pos_target"]
-    return ["history", "text_emb", "proprio"], outputs
-
-
 def example_inputs(meta: Mapping[str, Any], batch: int, seed: int = 0) -> dict[str, np.ndarray]:
     """Random float32 inputs of the right shapes (text embeddings unit length, as encoders give)."""
     rng = np.random.default_rng(seed)
@@ -128,15 +117,6 @@ def scale_to_normaliser(module: nn.Module, meta: Mapping[str, Any], sample: dict
         sample[key] = (mean + std * sample[key]).astype(np.float32)
 
 
-def _session(path: Path, threads: int) -> Any:
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
-
-
 def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.PathLike[str],
                 batch: int = 8, seed: int = 0) -> dict[str, Any]:
     """Write ``module`` as ONNX with ``meta`` attached; raise unless onnxruntime matches torch within 1e-5."""
@@ -171,7 +151,7 @@ def export_onnx(module: nn.Module, meta: Mapping[str, Any], onnx_path: str | os.
     with torch.inference_mode():
         expected = graph(*args)
     expected = expected if isinstance(expected, tuple) else (expected,)
-    got = _session(path, threads=1).run(outputs, {k: sample[k] for k in inputs})
+    got = open_session(path, threads=1).run(outputs, {k: sample[k] for k in inputs})
     diff = max(float(np.max(np.abs(g - e.numpy()))) for g, e in zip(got, expected))
     if not diff <= PARITY_TOL:
         raise LwbcError(f"{path}: onnxruntime differs from torch by {diff:.3g} (> {PARITY_TOL:g}) on random inputs; "
@@ -197,65 +177,6 @@ def writable_path(path: str | os.PathLike[str], what: str) -> Path:
     return out
 
 
-def read_onnx_meta(onnx_path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The lwbc metadata stored in an exported ONNX file."""
-    path = Path(onnx_path)
-    if not path.is_file():
-        raise LwbcError(f"{path}: ONNX file not found")
-    try:
-        props = _session(path, threads=1).get_modelmeta().custom_metadata_map
-    except Exception as err:  # onnxruntime raises its own exception types for unreadable files
-        raise LwbcError(f"{path}: onnxruntime could not load it ({str(err).splitlines()[0][:200]})") from err
-    if META_PROP not in props:
-        raise LwbcError(f"{path}: not an lwbc export (no {META_PROP!r} in metadata_props; found: "
-                        f"{', '.join(props) or 'none'})")
-    meta = json.loads(props[META_PROP])
-    meta["source"] = str(path)
-    return meta
-
-
-class OnnxStudentPolicy(StudentPolicyBase):
-    """An exported CVAE / MLP student run by onnxruntime (full graph every step)."""
-
-    def __init__(self, onnx_path: str | os.PathLike[str], encoder: TextEncoder | None = None, threads: int = 1) -> None:
-        super().__init__(read_onnx_meta(onnx_path), encoder)
-        self.session = _session(Path(onnx_path), threads)
-        self._outputs = io_names(self.meta)[1]
-
-    def _infer(self, history: np.ndarray, text_emb: np.ndarray, proprio: np.ndarray,
-               changed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        feeds = {"history": np.ascontiguousarray(history), "text_emb": np.ascontiguousarray(text_emb, np.float32),
-                 "proprio": proprio}
-        out = self.session.run(self._outputs, feeds)
-        return out[0], (out[1] if len(out) > 1 else None)
-
-
-class OnnxTeacherPolicy(TeacherPolicyBase):
-    """An exported teacher run by onnxruntime."""
-
-    def __init__(self, onnx_path: str | os.PathLike[str], threads: int = 1) -> None:
-        super().__init__(read_onnx_meta(onnx_path))
-        self.session = _session(Path(onnx_path), threads)
-
-    def _infer(self, teacher_state: np.ndarray, reference: np.ndarray,
-               reference_joint_pos: np.ndarray | None = None) -> np.ndarray:
-        feeds = {"teacher_state": teacher_state, "reference": reference}
-        if reference_joint_pos is not None:
-            feeds["reference_joint_pos"] = reference_joint_pos
-        return self.session.run(["joint_pos_target"], feeds)[0]
-
-
-def load_onnx_policy(onnx_path: str | os.PathLike[str], encoder: TextEncoder | None = None,
-                     threads: int = 1) -> OnnxStudentPolicy | OnnxTeacherPolicy:
-    """An exported file as a Policy of its kind."""
-    meta = read_onnx_meta(onnx_path)
-    if meta["kind"] == "teacher":
-        if encoder is not None:
-            raise LwbcError(f"{onnx_path}: the teacher takes no text encoder")
-        return OnnxTeacherPolicy(onnx_path, threads)
-    return OnnxStudentPolicy(onnx_path, encoder, threads)
-
-
 def _describe(result: Mapping[str, Any]) -> str:
     """What an ONNX export wrote, for the terminal."""
     from lwbc.policies.deploy import read_deployment
@@ -272,10 +193,11 @@ def _describe(result: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def run_export(policy: str, onnx_path: str | None = None, as_json: bool = False, rsl_rl_path: str | None = None,
-               mjcf_path: str | None = None, variant_seed: int = 0) -> int:
+def export_files(policy: str | None, onnx_path: str | None = None, rsl_rl_path: str | None = None,
+                 mjcf_path: str | None = None, variant_seed: int = 0) -> dict[str, Any]:
     """``lwbc export``: ONNX (``--onnx``, parity-checked), an rsl-rl checkpoint (``--rsl-rl``) and/or the
-    G1 as MJCF (``--mjcf``: the sim2sim variant); prints what each file holds."""
+    G1 as MJCF (``--mjcf``: the sim2sim variant); reports what each file holds (progress log) and
+    returns it."""
     if not (onnx_path or rsl_rl_path or mjcf_path):
         raise LwbcError("nothing to export: give --onnx OUT.onnx, --rsl-rl OUT.pt and/or --mjcf OUT.xml")
     from lwbc.outputs import check_output_file
@@ -288,10 +210,10 @@ def run_export(policy: str, onnx_path: str | None = None, as_json: bool = False,
             check_output_file(out, flag, suffixes, inputs=[source])
     result: dict[str, Any] = {}
     if mjcf_path:
-        from lwbc.robot.external import write_variant_mjcf
+        from lwbc.robot.variant import write_variant_mjcf
 
         result["mjcf"] = write_variant_mjcf(writable_path(mjcf_path, "MJCF file"), seed=variant_seed)
-        print(f"wrote the sim2sim variant G1 -> {mjcf_path} ({result['mjcf']['changes']})", file=sys.stderr)
+        log.info(f"wrote the sim2sim variant G1 -> {mjcf_path} ({result['mjcf']['changes']})")
     if onnx_path or rsl_rl_path:
         if not policy:
             raise LwbcError("--onnx and --rsl-rl need --policy CKPT")
@@ -299,18 +221,14 @@ def run_export(policy: str, onnx_path: str | None = None, as_json: bool = False,
         result["policy"] = meta["source"]
         if onnx_path:
             onnx_result = export_onnx(build_module(meta, state), meta, onnx_path)
-            print(f"exported {meta['kind']} {meta['source']} -> {onnx_result['onnx']} (opset {OPSET}); onnxruntime "
-                  f"vs torch max abs diff {onnx_result['max_abs_diff']:.2e}\n{_describe(onnx_result)}", file=sys.stderr)
+            log.info(f"exported {meta['kind']} {meta['source']} -> {onnx_result['onnx']} (opset {OPSET}); onnxruntime "
+                     f"vs torch max abs diff {onnx_result['max_abs_diff']:.2e}\n{_describe(onnx_result)}")
             result.update(onnx_result)
         if rsl_rl_path:
             from lwbc.policies.rsl_rl_export import export_rsl_rl
 
             rsl = export_rsl_rl(meta, state, writable_path(rsl_rl_path, "rsl-rl checkpoint"))
-            print(f"exported {meta['source']} -> {rsl['rsl_rl']} in rsl-rl's OnPolicyRunner layout "
-                  f"(keys {', '.join(rsl['keys'])}; {rsl['note']})", file=sys.stderr)
+            log.info(f"exported {meta['source']} -> {rsl['rsl_rl']} in rsl-rl's OnPolicyRunner layout "
+                     f"(keys {', '.join(rsl['keys'])}; {rsl['note']})")
             result["rsl_rl"] = rsl
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    return 0
+    return result

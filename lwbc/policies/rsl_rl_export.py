@@ -105,7 +105,7 @@ def export_rsl_rl(meta: Mapping[str, Any], state: Mapping[str, torch.Tensor], ou
     if unexpected or any(not k.startswith("distribution") for k in missing):
         raise LwbcError(f"{meta.get('source')}: actor weights do not fit rsl-rl's MLPModel (unexpected "
                         f"{list(unexpected)}, missing {[k for k in missing if not k.startswith('distribution')]})")
-    from lwbc.policies.checkpoint import build_module
+    from lwbc.policies.loading import build_module
 
     module = build_module(meta, state)
     obs = torch.randn(8, module.cfg.obs_dim, generator=torch.Generator().manual_seed(0))

@@ -43,7 +43,7 @@ from rsl_rl.utils import resolve_nn_activation
 from torch import nn
 
 from lwbc.errors import LwbcError, choices_message
-from lwbc.policies.checkpoint import PolicyContract, check_keys, contract_of
+from lwbc.policies.contract import PolicyContract, check_keys, contract_of
 from lwbc.sim.layout import NUM_ACTIONS, PROPRIO_LAYOUT, STUDENT_HISTORY_STEPS, size
 from lwbc.text.encoders import TextEncoder, check_encoder_matches
 

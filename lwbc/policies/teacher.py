@@ -18,7 +18,7 @@ from rsl_rl.modules import MLP, EmpiricalNormalization
 from torch import nn
 
 from lwbc.errors import LwbcError
-from lwbc.policies.checkpoint import PolicyContract, check_keys, contract_of
+from lwbc.policies.contract import PolicyContract, check_keys, contract_of
 from lwbc.sim.layout import NUM_ACTIONS, REFERENCE_LAYOUT, TEACHER_STATE_LAYOUT, size
 
 TEACHER_HIDDEN: tuple[int, ...] = (512, 256, 128)

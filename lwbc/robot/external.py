@@ -17,16 +17,14 @@ with the two waist joints locked at zero. Any other difference (a missing or an 
 one error listing them. Sole geoms keep the parameter table's names (the randomisation and the
 ground placement find them by name).
 
-:func:`write_variant_mjcf` writes lwbc's G1 with other link masses, friction, collision geometry,
-physics rate and body / actuator order: the model the sim2sim tests and the README's figures use.
+:func:`lwbc.robot.variant.write_variant_mjcf` writes such a file: lwbc's G1 with other link masses,
+friction, collision geometry, physics rate and body / actuator order.
 """
 
 from __future__ import annotations
 
 import hashlib
-import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -35,8 +33,8 @@ from lwbc.errors import LwbcError
 from lwbc.robot.g1_table import HOME_JOINT_POS_RAD, HOME_PELVIS_POS_M, JOINTS
 from lwbc.robot.joints import JOINT_NAMES_29, KEYPOINT_NAMES, KEYPOINT_SITES, LOCKED_FOR_27
 
-if TYPE_CHECKING:
-    from lwbc.robot.g1 import G1Cfg
+from lwbc.robot.config import G1Cfg, pd_gains
+from lwbc.robot.sensors import add_observation_sensors, sole_site_name
 
 _PREFIX = "lwbcreorder_"  # attach needs a prefix (an empty one breaks saving); stripped right after
 
@@ -118,9 +116,6 @@ def _effort_limits(spec: mujoco.MjSpec) -> dict[str, float]:
 
 def build_external_g1_spec(cfg: G1Cfg) -> mujoco.MjSpec:
     """The spec of ``cfg.mjcf`` made ready for lwbc (module docstring)."""
-    from lwbc.robot.g1 import pd_gains
-    from lwbc.robot.sensors import add_observation_sensors, sole_site_name
-
     path = Path(cfg.mjcf)
     spec = _load_spec(path)
     _check_joints(spec, cfg, str(path))
@@ -180,69 +175,4 @@ def build_external_g1_model(cfg: G1Cfg) -> mujoco.MjModel:
     return model
 
 
-def _swap_children(parent: ET.Element, first: str, second: str) -> None:
-    kids = list(parent)
-    i = next(k for k, e in enumerate(kids) if e.get("name") == first)
-    j = next(k for k, e in enumerate(kids) if e.get("name") == second)
-    a, b = kids[i], kids[j]
-    parent.remove(a)
-    parent.remove(b)
-    lo, hi = sorted((i, j))
-    parent.insert(lo, b if lo == i else a)
-    parent.insert(hi, a if lo == i else b)
-
-
-def write_variant_mjcf(path: str | Path, seed: int = 0) -> dict[str, Any]:
-    """Write lwbc's 27-DoF G1 with the sim2sim changes below to ``path``; returns what changed.
-
-    Link masses and inertias x U(0.85, 1.15) per link, sole friction 0.9 (0.6) on a 0.8 (1.0) floor,
-    collision capsules and spheres 20 % thicker (soles 10 %), physics at 250 Hz (200), the right leg
-    and arm declared before the left ones and the actuators in reverse order.
-    """
-    from lwbc.robot.g1 import build_g1_spec
-
-    rng = np.random.default_rng(seed)
-    spec = build_g1_spec()
-    scales = {}
-    for body in spec.bodies:
-        if body.name == "world":
-            continue
-        scale = float(rng.uniform(0.85, 1.15))
-        body.mass = body.mass * scale
-        body.inertia = np.asarray(body.inertia) * scale
-        scales[body.name] = scale
-    for geom in spec.geoms:
-        if geom.name == "floor":
-            geom.friction = [0.8, 0.005, 0.0001]
-        elif geom.contype and geom.type in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_SPHERE):
-            sole = geom.priority > 0
-            geom.size = [geom.size[0] * (1.1 if sole else 1.2), geom.size[1], geom.size[2]]
-            if sole:
-                geom.friction = [0.9, 0.005, 0.0001]
-    spec.option.timestep = 1.0 / 250.0
-    spec.modelname = f"unitree_g1_27dof_variant_seed{seed}"
-    root = ET.fromstring(spec.to_xml())
-    pelvis = root.find(".//body[@name='pelvis']")
-    torso = root.find(".//body[@name='waist_yaw_link']")
-    if pelvis is None or torso is None:
-        raise LwbcError("the built-in G1 lacks its pelvis or waist body; cannot write the variant")
-    _swap_children(pelvis, "left_hip_pitch_link", "right_hip_pitch_link")
-    arms_parent = root.find(".//body[@name='left_shoulder_pitch_link']/..")
-    if arms_parent is not None:
-        _swap_children(arms_parent, "left_shoulder_pitch_link", "right_shoulder_pitch_link")
-    actuators = root.find("actuator")
-    if actuators is not None:
-        items = list(actuators)
-        for item in items:
-            actuators.remove(item)
-        actuators.extend(reversed(items))
-    out = Path(path)
-    out.write_text(ET.tostring(root, encoding="unicode"))
-    masses = np.array(list(scales.values()))
-    return {"path": str(out), "sha256": mjcf_sha256(out), "model": spec.modelname, "seed": seed,
-            "link_mass_scale_min": float(masses.min()), "link_mass_scale_max": float(masses.max()),
-            "changes": "link masses x0.85-1.15, sole friction 0.9 on a 0.8 floor, collision geoms thicker, "
-                       "physics 250 Hz, right limbs declared first, actuators reversed"}
-
-
-__all__ = ["mjcf_sha256", "build_external_g1_spec", "build_external_g1_model", "write_variant_mjcf"]
+__all__ = ["mjcf_sha256", "build_external_g1_spec", "build_external_g1_model"]

@@ -1,112 +1,27 @@
 """Build the Unitree G1 MuJoCo model from the project's parameter table with ``mujoco.MjSpec``.
 
-PD gains follow the reflected-inertia rule: each joint is treated as a second-order system
-whose inertia is its motor's reflected inertia (the joint armature), tuned to a natural
-frequency f and damping ratio zeta:
-
-    kp = armature * omega^2,   kd = 2 * zeta * armature * omega,   omega = 2 pi f.
-
-Upper-body joints use f = 10 Hz (kp = 40 N m/rad on waist yaw, 14.3 on shoulders and elbows,
-16.8 on the 4010 wrists). Leg joints use f = 30 Hz (kp = 362 on hip pitch/yaw, 892 on hip roll
-and knee, 257 on the ankles): measured on this model, legs tuned below about 27 Hz cannot hold
-the crouched home pose against gravity without a balance controller (the robot slowly pitches
-forward and falls within 5 s), while 30 Hz stands. zeta = 2 everywhere. The actuator force is
-clipped at each joint's effort limit, so the stiffer legs never exceed the motors' torque.
+The configuration, the PD-gain rule and the fixed names are in :mod:`lwbc.robot.config` (named
+here too); a ``cfg.mjcf`` model is adapted by :mod:`lwbc.robot.external`.
 """
-
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from lwbc.errors import LwbcError
-from lwbc.robot.g1_table import BODIES, HOME_JOINT_POS_RAD, HOME_PELVIS_POS_M, JOINTS, MOTORS
-from lwbc.robot.joints import (
-    JOINT_NAMES_27, JOINT_NAMES_29, KEYPOINT_NAMES, KEYPOINT_SITES, LEG_JOINTS, LOCKED_FOR_27,
+from lwbc.robot.config import (
+    FLOATING_JOINT, FLOOR_GEOM, FOOT_BODIES, ROOT_BODY, G1Cfg, check_joint_names, home_joint_pos, joint_armature,
+    make_g1_cfg, pd_gains,
 )
-
-ROOT_BODY = "pelvis"
-FLOATING_JOINT = "floating_base_joint"
-FLOOR_GEOM = "floor"
-FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
+from lwbc.robot.external import build_external_g1_model
+from lwbc.robot.g1_table import BODIES, HOME_PELVIS_POS_M, JOINTS
+from lwbc.robot.joints import KEYPOINT_NAMES, KEYPOINT_SITES, LOCKED_FOR_27
+from lwbc.robot.sensors import add_observation_sensors
 
 # Collision filtering: robot geoms collide with the floor only (no self-collision), which keeps
 # the contact count, and so the step cost, low and matches the paper's flat-ground task.
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 1
 _FLOOR_CONTYPE, _FLOOR_CONAFFINITY = 1, 2
 _VISUAL_GROUP, _COLLISION_GROUP = 2, 3
-
-
-@dataclass(frozen=True)
-class G1Cfg:
-    """How to build the G1 model."""
-
-    num_dof: int = 27
-    """27 (the paper: waist roll and pitch locked) or 29 (all joints actuated)."""
-    physics_hz: float = 200.0
-    """Physics rate; the timestep is its inverse."""
-    control_hz: float = 50.0
-    """Policy rate; must divide ``physics_hz``."""
-    pd_natural_freq_hz: float = 10.0
-    """Target natural frequency of the upper-body joints' PD loops (waist, arms)."""
-    leg_natural_freq_hz: float = 30.0
-    """Target natural frequency of the leg joints' PD loops (hips, knees, ankles)."""
-    pd_damping_ratio: float = 2.0
-    """Target damping ratio of each joint's PD loop."""
-    foot_friction: float = 0.6
-    """Nominal sliding friction of the sole capsules (randomised per world by the simulator)."""
-    solver_iterations: int = 10
-    """Constraint solver iterations per step (Newton converges in a few on this model)."""
-    visuals: bool = True
-    """Add the visual capsules and boxes that make a render look like a humanoid."""
-    mjcf: str = ""
-    """An external G1 MJCF to simulate instead of the parameter table's model (sim2sim; its own
-    masses, geometry and timestep, this configuration's PD gains: :mod:`lwbc.robot.external`)."""
-
-    def __post_init__(self) -> None:
-        if self.num_dof not in (27, 29):
-            raise LwbcError(f"num_dof must be 27 or 29, got {self.num_dof}")
-        ratio = self.physics_hz / self.control_hz
-        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
-            raise LwbcError(
-                f"physics_hz ({self.physics_hz}) must be a whole multiple of control_hz ({self.control_hz})"
-            )
-
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control step."""
-        return int(round(self.physics_hz / self.control_hz))
-
-    @property
-    def actuated_joints(self) -> tuple[str, ...]:
-        """Actuated joint names in canonical order."""
-        return JOINT_NAMES_27 if self.num_dof == 27 else JOINT_NAMES_29
-
-
-def make_g1_cfg(num_dof: int = 27, **overrides: object) -> G1Cfg:
-    """Return the default G1 configuration, optionally with fields replaced."""
-    return G1Cfg(num_dof=num_dof, **overrides)  # type: ignore[arg-type]
-
-
-def joint_armature(joint_name: str) -> float:
-    """Joint armature: the motor's reflected inertia times the number of motors driving the joint."""
-    joint = next(j for j in JOINTS if j.name == joint_name)
-    return MOTORS[joint.motor].reflected_inertia * joint.motors_in_parallel
-
-
-def pd_gains(joint_name: str, cfg: G1Cfg) -> tuple[float, float]:
-    """(kp, kd) of a joint from its armature and the configured natural frequency / damping."""
-    freq_hz = cfg.leg_natural_freq_hz if joint_name in LEG_JOINTS else cfg.pd_natural_freq_hz
-    omega = 2.0 * np.pi * freq_hz
-    armature = joint_armature(joint_name)
-    return armature * omega**2, 2.0 * cfg.pd_damping_ratio * armature * omega
-
-
-def home_joint_pos(names: tuple[str, ...]) -> np.ndarray:
-    """Home (slightly crouched standing) joint angles for the given joints."""
-    return np.array([HOME_JOINT_POS_RAD.get(n, 0.0) for n in names])
 
 
 def _add_visuals(body: mujoco.MjsBody, child_offsets: list[np.ndarray], name: str) -> None:
@@ -211,7 +126,6 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
 
     home = home_joint_pos(cfg.actuated_joints)
     spec.add_key(name="home", qpos=[*HOME_PELVIS_POS_M, 1.0, 0.0, 0.0, 0.0, *home], ctrl=list(home))
-    from lwbc.robot.sensors import add_observation_sensors  # local: sensors builds on this module
     add_observation_sensors(spec, cfg)
     return spec
 
@@ -221,8 +135,6 @@ def build_g1_model(cfg: G1Cfg | None = None) -> mujoco.MjModel:
     into their parent, so the 27-DoF model has 28 links: the pelvis and one per joint. With
     ``cfg.mjcf`` the external model is loaded and adapted instead (:mod:`lwbc.robot.external`)."""
     if cfg is not None and cfg.mjcf:
-        from lwbc.robot.external import build_external_g1_model  # local: external builds on this module
-
         return build_external_g1_model(cfg)
     spec = build_g1_spec(cfg)
     spec.compiler.fusestatic = True
@@ -232,20 +144,6 @@ def build_g1_model(cfg: G1Cfg | None = None) -> mujoco.MjModel:
 def standing_height_m(model: mujoco.MjModel) -> float:
     """Pelvis height at the home keyframe."""
     return float(model.key_qpos[model.key("home").id][2])
-
-
-def check_joint_names(found: list[str], expected: tuple[str, ...], source: str) -> None:
-    """Raise one message listing missing and extra joints when ``found`` differs from ``expected``."""
-    missing = [n for n in expected if n not in found]
-    extra = [n for n in found if n not in expected]
-    if missing or extra:
-        parts = []
-        if missing:
-            parts.append(f"missing joints: {', '.join(missing)}")
-        if extra:
-            parts.append(f"extra joints: {', '.join(extra)}")
-        raise LwbcError(f"{source}: the model's joints do not match the G1's ({'; '.join(parts)}); "
-                        f"expected, in order: {', '.join(expected)}")
 
 
 __all__ = [

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.robot.g1 import G1Cfg, build_g1_model, check_joint_names, make_g1_cfg, standing_height_m
+from lwbc.robot.g1 import G1Cfg, check_joint_names, standing_height_m
 from lwbc.robot.joints import JOINT_NAMES_29
 
 
@@ -53,28 +52,3 @@ def model_summary(model: mujoco.MjModel, cfg: G1Cfg) -> dict:
         "substeps": max(1, int(round(1.0 / (cfg.control_hz * float(model.opt.timestep))))),
         "timestep_s": float(model.opt.timestep),
     }
-
-
-def run_info(num_dof: int = 27, mjcf: str | None = None, as_json: bool = False) -> int:
-    """Print the model summary as a table or as one JSON object."""
-    cfg = make_g1_cfg(num_dof)
-    model = load_external_mjcf(mjcf, cfg) if mjcf else build_g1_model(cfg)
-    summary = model_summary(model, cfg)
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(summary)
-        return 0
-    out = sys.stdout
-    out.write(f"model            {summary['model']}\n")
-    out.write(f"degrees of freedom {summary['num_dof']} (+6 floating base)\n")
-    out.write(f"actuated joints  {summary['num_actuated']}\n")
-    for i, name in enumerate(summary["actuated_joints"]):
-        out.write(f"  {i:2d}  {name}\n")
-    out.write(f"links            {summary['num_bodies']}\n")
-    out.write(f"total mass       {summary['total_mass_kg']:.3f} kg\n")
-    if summary["standing_height_m"] is not None:
-        out.write(f"standing height  {summary['standing_height_m']:.3f} m (pelvis, home pose)\n")
-    out.write(f"physics          {summary['physics_hz']:.0f} Hz (timestep {summary['timestep_s']} s)\n")
-    out.write(f"control          {summary['control_hz']:.0f} Hz ({summary['substeps']} substeps)\n")
-    return 0

@@ -19,7 +19,6 @@ describe the state one physics step before the returned ``qpos``/``qvel``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -28,8 +27,7 @@ from lwbc.errors import LwbcError
 from lwbc.robot.g1_table import BODIES
 from lwbc.robot.joints import KEYPOINT_NAMES
 
-if TYPE_CHECKING:
-    from lwbc.robot.g1 import G1Cfg
+from lwbc.robot.config import G1Cfg
 
 FOOT_SIDES: tuple[str, ...] = ("left", "right")
 """Order of the per-foot sensor values."""

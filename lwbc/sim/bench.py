@@ -14,7 +14,7 @@ steps), so ``ratio = env_steps_per_s / physics_steps_per_s``.
 from __future__ import annotations
 
 import concurrent.futures
-import sys
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +26,8 @@ from lwbc.errors import LwbcError
 from lwbc.sim.batch import FULL_STATE, BatchedSim, available_cores, make_sim_cfg
 from lwbc.sim.observations import ObservationHistory
 from lwbc.sim.randomization import make_randomization_cfg
+
+log = logging.getLogger(__name__)
 
 FALLEN_HEIGHT_M = 0.3
 """Pelvis height below which the benchmark and demo count a world as fallen and reset it."""
@@ -199,7 +201,7 @@ def bench_env(envs: int, seconds: float, threads: int = 0, seed: int = 0) -> dic
         phys1 = physics_runner(sims[1], "physics_1thread", recorders[1]) if used != 1 else runners[1]
         if phys1 is not runners[1]:
             runners.append(phys1)
-        print(f"measuring {len(runners)} configurations for {seconds:g} s each ...", file=sys.stderr)
+        log.info(f"measuring {len(runners)} configurations for {seconds:g} s each ...")
         measure(runners, seconds)
     finally:
         pool.shutdown()
@@ -227,33 +229,17 @@ def bench_env(envs: int, seconds: float, threads: int = 0, seed: int = 0) -> dic
     }
 
 
-def run_bench_env(envs: int = 64, seconds: float = 10.0, threads: int = 0, as_json: bool = False) -> int:
-    """``lwbc bench env``: print the throughput comparison (one JSON object with ``as_json``)."""
-    from lwbc.cli import print_json
-
-    result = bench_env(envs, seconds, threads)
-    if as_json:
-        print_json(result)
-        return 0
-    print(f"{result['envs']} worlds, {result['threads']} threads, {result['substeps']} substeps per control step")
-    print(f"  full control step : {result['env_steps_per_s']:10.1f} env steps/s "
-          f"({result['realtime_factor']}x real time, summed over worlds)")
-    print(f"  raw physics       : {result['physics_steps_per_s']:10.1f} env steps/s  ratio {result['ratio']:.3f}")
-    print(f"  1 thread          : {result['env_steps_per_s_1thread']:10.1f} env steps/s")
-    print(f"  2 threads         : {result['env_steps_per_s_2threads']:10.1f} env steps/s  "
-          f"scaling {result['scaling_2threads']:.2f}x")
-    print("  alternatives, raw physics:")
-    print(f"    per-world mj_step on a Python pool : {result['threadpool_physics_steps_per_s']:10.1f} env steps/s")
-    print(f"    mujoco.batch.Batch                 : {result['batch_physics_steps_per_s']:10.1f} env steps/s")
-    return 0
-
-
-def run_demo(envs: int = 64, seconds: float = 5.0) -> int:
-    """``lwbc demo``: hold the home pose in randomised worlds for ``seconds`` and print throughput."""
+def demo_cfg(envs: int, seconds: float):
+    """The randomised worlds of ``lwbc demo`` (checked arguments)."""
     if envs < 1 or seconds <= 0:
         raise LwbcError(f"demo needs --envs >= 1 and --seconds > 0, got {envs}, {seconds}")
-    cfg = make_sim_cfg(envs, seed=0, randomization=make_randomization_cfg())
-    print(f"building {envs} randomised G1 worlds ({cfg.num_threads} threads) ...")
+    return make_sim_cfg(envs, seed=0, randomization=make_randomization_cfg())
+
+
+def run_demo(cfg, seconds: float = 5.0) -> dict:
+    """Hold the home pose in the worlds of ``cfg`` for ``seconds`` of wall time, resetting worlds
+    that fall; returns the step count, wall time, throughput and what happened to the worlds."""
+    envs = cfg.num_envs
     with BatchedSim(cfg) as sim:
         targets = np.tile(sim.home_joint_pos, (envs, 1))
         steps = falls = pushes = 0
@@ -269,15 +255,10 @@ def run_demo(envs: int = 64, seconds: float = 5.0) -> int:
             heights.append(float(np.mean(sim.base_pos_w[:, 2])))
             steps += 1
         wall = time.perf_counter() - start
-        rate = steps * envs / wall
-        print(f"stepped {envs} worlds x {steps} control steps ({steps * sim.dt_s:.1f} s simulated each) "
-              f"in {wall:.1f} s")
-        print(f"throughput: {rate:.0f} env steps/s = {rate * sim.dt_s:.1f}x real time summed over worlds")
-        print(f"pelvis height: mean {np.mean(heights):.3f} m; falls (reset): {falls}; pushes: {pushes}; "
-              f"simulator failures: {sim.failures_total}")
-        print("(holding the home pose is no balance controller: randomised worlds fall and are reset)")
-    return 0
+        return {"envs": envs, "steps": steps, "dt_s": sim.dt_s, "wall_s": wall, "env_steps_per_s": steps * envs / wall,
+                "mean_base_height_m": float(np.mean(heights)), "falls": falls, "pushes": pushes,
+                "sim_failures": int(sim.failures_total)}
 
 
-__all__ = ["FALLEN_HEIGHT_M", "Runner", "batch_runner", "bench_env", "env_runner", "measure", "physics_runner",
-           "run_bench_env", "run_demo", "threadpool_runner"]
+__all__ = ["FALLEN_HEIGHT_M", "Runner", "batch_runner", "bench_env", "demo_cfg", "env_runner", "measure",
+           "physics_runner", "run_demo", "threadpool_runner"]

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.text.encoders import DEFAULT_CACHE_SIZE, TextEncoder
+from lwbc.text.base import DEFAULT_CACHE_SIZE, TextEncoder
 
 CLIP_WEIGHTS_ENV = "LWBC_CLIP_WEIGHTS"
 DEFAULT_CLIP_MODEL = "ViT-B-32-quickgelu"

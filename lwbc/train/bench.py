@@ -73,20 +73,3 @@ def bench_train(envs: int | None = None, iterations: int = 5, seed: int = 0, pre
         "symmetry_augmentation": cfg.symmetry_augmentation,
         "last_iteration_steps_per_s": round(row["steps_per_s"], 1),
     }
-
-
-def run_bench_train(envs: int | None = None, iterations: int = 5, as_json: bool = False,
-                    preset: str = "tracker") -> int:
-    """Print the training-overhead benchmark."""
-    result = bench_train(envs=envs, iterations=iterations, preset=preset)
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-        return 0
-    print(f"full PPO iterations : {result['train_env_steps_per_s']:9.1f} env steps/s")
-    print(f"task only           : {result['task_only_steps_per_s']:9.1f} env steps/s")
-    print(f"simulator only      : {result['env_only_steps_per_s']:9.1f} env steps/s")
-    print(f"ratio (sim share)   : {result['ratio']:.3f}   (PPO update share of an iteration: "
-          f"{result['update_time_share']:.2f})")
-    return 0

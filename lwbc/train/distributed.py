@@ -24,8 +24,8 @@ policy, and prints progress; a checkpoint holds every rank's task state, gathere
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
-import sys
 from dataclasses import dataclass, replace
 from typing import Any, Callable, TypeVar
 
@@ -34,6 +34,8 @@ import torch.distributed as dist
 from rsl_rl.runners import OnPolicyRunner
 
 from lwbc.errors import LwbcError
+
+log = logging.getLogger(__name__)
 
 T = TypeVar("T")
 TORCHRUN_VARIABLES: tuple[str, ...] = ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
@@ -191,7 +193,7 @@ def rank_state(state: dict, info: DistInfo) -> dict | None:
     if info.is_main and n_now != n_saved:
         what = (f"ranks {n_saved}-{n_now - 1} start fresh worlds" if n_now > n_saved
                 else f"the worlds of saved ranks {n_now}-{n_saved - 1} are dropped")
-        print(f"resuming a {n_saved}-process training state on {n_now}: {what}", file=sys.stderr)
+        log.info(f"resuming a {n_saved}-process training state on {n_now}: {what}")
     return saved[info.rank] if info.rank < n_saved else None
 
 

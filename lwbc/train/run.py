@@ -1,15 +1,16 @@
-"""``lwbc train teacher``: resolve the motions, build the trainer, train with checkpoints."""
+"""``lwbc train teacher``: resolve the motions, build the trainer, train with checkpoints and resume."""
 
 from __future__ import annotations
 
 import hashlib
-import json
+import logging
 import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from lwbc.errors import LwbcError
+
+log = logging.getLogger(__name__)
 
 
 def _cache_root() -> Path:
@@ -54,10 +55,10 @@ def _build_cached(path: Path, what: str, load: Callable[[], list]) -> Path:
     if not path.is_file():
         from lwbc.motion.build import build_motion_library
 
-        print(f"retargeting {what} once (cached at {path}) ...", file=sys.stderr)
+        log.info(f"retargeting {what} once (cached at {path}) ...")
         library, failures = build_motion_library(load())
         for failure in failures:
-            print(f"warning: {failure}", file=sys.stderr)
+            log.warning(f"warning: {failure}")
         if library is None:
             raise LwbcError(f"{what}: no clip could be retargeted")
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -72,7 +73,7 @@ def _bvh_folder_motions(folder: Path) -> list:
     source = folder / "bvh" if (folder / "bvh").is_dir() else folder
     motions, failures = load_source("bvh", str(source), str(manifest) if manifest.is_file() else None)
     for failure in failures:
-        print(f"warning: {failure}", file=sys.stderr)
+        log.warning(f"warning: {failure}")
     return motions
 
 
@@ -116,17 +117,6 @@ def resolve_motions(motions: str) -> tuple[list, str]:
     return clips, ",".join(ids)
 
 
-def emit_result(result: dict, as_json: bool) -> int:
-    """Print a train command's result: one JSON line with ``--json``, indented JSON otherwise."""
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    else:
-        print(json.dumps(result, indent=2))
-    return 0
-
-
 def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: Path,
                       init_from: str | None = None, cpu_budget_s: float | None = None) -> tuple[list[dict], Path]:
     """Shared driver of the train commands: refuse to overwrite a run, resume one on request,
@@ -142,7 +132,7 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
                             "leave out --resume to start a new run there")
         if resume and latest is not None:
             trainer.load(latest)
-            print(f"resumed from {latest} at iteration {trainer.iteration}", file=sys.stderr)
+            log.info(f"resumed from {latest} at iteration {trainer.iteration}")
         elif latest is not None and not resume:
             raise LwbcError(f"{trainer.out_dir} already holds a run (latest {latest.name}); "
                             "pass --resume or a new --out")
@@ -158,7 +148,7 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
             if not source.is_file():
                 raise LwbcError(f"--init-from {source}: no such training state")
             trainer.warm_start(source)
-            print(f"warm-started from {source} at iteration {trainer.iteration}", file=sys.stderr)
+            log.info(f"warm-started from {source} at iteration {trainer.iteration}")
         history = trainer.train(iterations) if cpu_budget_s is None else trainer.train(iterations,
                                                                                         cpu_budget_s=cpu_budget_s)
         return history, trainer.export_policy(checkpoint_path)
@@ -166,11 +156,12 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
         trainer.close()
 
 
-def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,
-                      save_interval: int, no_randomization: bool = False, as_json: bool = False,
-                      init_from: str | None = None, ppo_overrides: dict | None = None,
-                      preset: str = "paper", cpu_minutes: float | None = None) -> int:
-    """Train (or continue training) the PPO teacher; returns the process exit status.
+def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,
+                  save_interval: int, no_randomization: bool = False, init_from: str | None = None,
+                  ppo_overrides: dict | None = None, preset: str = "paper",
+                  cpu_minutes: float | None = None) -> dict | None:
+    """Train (or continue training) the PPO teacher; returns the run's result (None on the ranks
+    other than 0 of a torchrun job, which report nothing).
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
     num_mini_batches), typically together with ``init_from``."""
@@ -196,10 +187,10 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
     history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt", init_from=init_from,
                                       cpu_budget_s=None if cpu_minutes is None else 60.0 * cpu_minutes)
-    if not trainer.dist.is_main:  # torchrun: rank 0 prints the result
-        return 0
+    if not trainer.dist.is_main:  # torchrun: rank 0 reports the result
+        return None
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt),
               "keypoint_tracking": last.get("Reward/keypoint_tracking", last.get("Reward/body_pos")),
               "steps_per_s": last.get("steps_per_s"), "cpu_s_total": last.get("cpu_s_total")}
-    return emit_result(result, as_json)
+    return result

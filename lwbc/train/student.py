@@ -47,8 +47,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -58,7 +58,8 @@ import numpy as np
 import torch
 
 from lwbc.errors import LwbcError, choices_message
-from lwbc.policies.checkpoint import build_module, make_contract, make_meta, read_checkpoint, save_checkpoint
+from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
+from lwbc.policies.loading import build_module
 from lwbc.policies.students import (
     PRESET_NAMES, STUDENT_ARCHS, CvaeStudent, HistoryBuffer, kl_divergence, make_student, make_student_cfg,
 )
@@ -67,6 +68,8 @@ from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker
 from lwbc.train.states import LATEST_MARKER, latest_state
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
+
+log = logging.getLogger(__name__)
 
 TRAIN_STATE_VERSION = 1
 TRAIN_STATE_FORMAT = "lwbc-student-train"
@@ -343,10 +346,9 @@ class StudentTrainer:
                     self._writer.add_scalar(f"Student/{key}", value, self.iteration)
             if progress:
                 eta_s = (time.time() - t_start) / (self.iteration - start) * (iterations - self.iteration)
-                print(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:6.0f} steps/s  "
-                      f"loss {row['loss']:.4f}  kl {row['kl']:.3f}  act_err {row['action_err_rad']:.3f} rad  "
-                      f"kp {row['keypoint_tracking']:.3f}  beta {row['beta']:.2f}  ETA {eta_s / 60:6.1f} min",
-                      file=sys.stderr, flush=True)
+                log.info(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:6.0f} steps/s  "
+                         f"loss {row['loss']:.4f}  kl {row['kl']:.3f}  act_err {row['action_err_rad']:.3f} rad  "
+                         f"kp {row['keypoint_tracking']:.3f}  beta {row['beta']:.2f}  ETA {eta_s / 60:6.1f} min")
             if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations:
                 self.save()
         self._writer.flush()

@@ -28,17 +28,17 @@ def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
     return float(meta["contract"]["action_scale"][0]), overrides
 
 
-def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motions: str, out: str,
-                      iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
-                      num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
-                      as_json: bool = False, **overrides: Any) -> int:
-    """Train (or continue) a student by DAgger from ``teacher``; returns the process exit status.
+def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: str, out: str,
+                  iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
+                  num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
+                  **overrides: Any) -> dict[str, Any]:
+    """Train (or continue) a student by DAgger from ``teacher``; returns the run's result.
 
     Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
     """
     from lwbc.text.encoders import make_text_encoder
-    from lwbc.train.run import emit_result, resolve_motions, train_with_resume
+    from lwbc.train.run import resolve_motions, train_with_resume
     from lwbc.train.student import StudentTrainer, make_student_train_cfg
 
     if arch not in STUDENT_ARCHS:
@@ -66,4 +66,4 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
               "text_encoder": text_encoder.id, "relative_tracking": relative_tracking,
               "loss": last.get("loss"), "kl": last.get("kl"), "action_err_rad": last.get("action_err_rad"),
               "steps_per_s": last.get("steps_per_s")}
-    return emit_result(result, as_json)
+    return result

@@ -20,6 +20,7 @@ of worlds per rank must stay the same.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 import time
@@ -34,6 +35,8 @@ from lwbc.train import distributed
 from lwbc.train.states import LATEST_MARKER, latest_state
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
 from lwbc.train.vecenv import TrackingVecEnv
+
+log = logging.getLogger(__name__)
 
 TRAIN_STATE_VERSION = 1
 
@@ -396,11 +399,11 @@ class TeacherTrainer:
             if progress:
                 done = self.iteration - start_iteration
                 eta_s = (time.time() - t_start) / done * (iterations - self.iteration)
-                print(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:7.0f} steps/s  "
-                      f"ep_len {row.get('Episode/length_s', float('nan')):5.2f} s  "
-                      f"{track_label} {row[track_key]:.3f}  reward {row.get('Train/mean_reward', float('nan')):.3f}  "
-                      f"term {row.get('Episode/termination_rate', float('nan')):.2f}  "
-                      f"level {row['Curriculum/level']:.1f}  ETA {eta_s / 60:6.1f} min", file=sys.stderr, flush=True)
+                log.info(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:7.0f} steps/s  "
+                         f"ep_len {row.get('Episode/length_s', float('nan')):5.2f} s  "
+                         f"{track_label} {row[track_key]:.3f}  reward {row.get('Train/mean_reward', float('nan')):.3f}  "
+                         f"term {row.get('Episode/termination_rate', float('nan')):.2f}  "
+                         f"level {row['Curriculum/level']:.1f}  ETA {eta_s / 60:6.1f} min")
             over_budget = cpu_budget_s is not None and row["cpu_s_total"] >= cpu_budget_s
             if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations or over_budget:
                 self.save()

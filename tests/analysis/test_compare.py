@@ -9,7 +9,7 @@ import pytest
 from test_report import write_result
 
 from lwbc.analysis.compare import compare_results
-from lwbc.analysis.report_cli import run_compare
+from lwbc.cli.compare import run_compare
 from lwbc.errors import LwbcError
 
 

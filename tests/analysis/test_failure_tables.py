@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from lwbc.analysis.report import read_result
+from lwbc.eval.results import read_result
 from lwbc.analysis.tracking_tables import failure_table, failures_by_clip, metric_label, tracking_table
 from lwbc.eval.results import CSV_COLUMNS
 

@@ -16,12 +16,14 @@ import pytest
 import torch
 
 from lwbc.analysis import replay
-from lwbc.analysis.cli import run_replay, run_run
+from lwbc.cli.replay import run_replay
+from lwbc.cli.run import run_run
 from lwbc.errors import LwbcError
 from lwbc.eval.mcap_log import RolloutWriter, make_rollout_metadata
 from lwbc.eval.plan import parse_plan
 from lwbc.eval.rollout import run_plan
-from lwbc.policies.checkpoint import load_policy, make_contract, make_meta, save_checkpoint
+from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
+from lwbc.policies.loading import load_policy
 from lwbc.policies.students import make_student, make_student_cfg
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg
 from lwbc.robot.joints import JOINT_NAMES_27
@@ -190,7 +192,7 @@ def test_replay_without_out_or_summary_is_refused(recorded: SimpleNamespace) -> 
 
 def render_in_fresh_process(rollout: Path, out: Path, backend: str) -> subprocess.CompletedProcess[str]:
     """Run `run_replay` where MuJoCo has not been imported yet, as the CLI does."""
-    code = (f"from lwbc.analysis.cli import run_replay; "
+    code = (f"from lwbc.cli.replay import run_replay; "
             f"run_replay({str(rollout)!r}, {str(out)!r}, width=64, height=48, max_frames=3, as_json=True)")
     return subprocess.run([sys.executable, "-c", code], env=dict(os.environ, MUJOCO_GL=backend),
                           capture_output=True, text=True, timeout=240)

@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lwbc.analysis.report import build_report, read_result, unseen_commands_table
-from lwbc.analysis.report_cli import run_report
+from lwbc.analysis.report import build_report, unseen_commands_table
+from lwbc.eval.results import read_result
+from lwbc.cli.report import run_report
 from lwbc.errors import LwbcError
 
 COLUMNS = ["policy", "episode", "item", "clip", "difficulty", "seed", "command", "steps", "terminated", "metric",
@@ -162,7 +163,7 @@ def test_report_from_real_smoke_run(tmp_path, capsys) -> None:
     """A folder written by lwbc eval itself (test:reference, tiny clips) gets a tracking report."""
     from clipfactory import make_clip
 
-    from lwbc.eval.cli import run_eval
+    from lwbc.cli.eval import run_eval
     from lwbc.motion.library import MotionLibrary
     from lwbc.robot.joints import JOINT_NAMES_27, KEYPOINT_NAMES
 
@@ -185,7 +186,8 @@ def test_paired_comparisons_and_shipped_paths_are_shown_portably(tmp_path) -> No
     checkpoints by their place in the package rather than by an absolute path."""
     import pandas as pd
 
-    from lwbc.analysis.report import ResultFolder, comparisons_section, display_source, display_suite
+    from lwbc.analysis.report import comparisons_section, display_source, display_suite
+    from lwbc.eval.results import ResultFolder
     from lwbc.eval.suite import SHIPPED_SUITES_DIR
     from lwbc.policies.checkpoint import SHIPPED_DIR
 

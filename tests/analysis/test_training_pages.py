@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from lwbc.analysis.training_pages import run_training_report, write_students_report, write_teacher_report
+from lwbc.analysis.training_pages import write_students_report, write_teacher_report
+from lwbc.cli.training_report import run_training_report
 from lwbc.errors import LwbcError
 from lwbc.text.encoders import make_text_encoder
 from lwbc.train.student import StudentTrainer, make_student_train_cfg

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from test_report import write_result
 
-from lwbc.analysis.report_cli import run_tsne_cli
-from lwbc.analysis.tsne import (Latents, collect_latents, command_category, embed_latents, latent_structure,
-                                mirror_indices, read_latents)
+from lwbc.analysis.tsne import embed_latents, latent_structure
+from lwbc.cli.tsne import run_tsne_cli
+from lwbc.eval.collect import collect_latents
+from lwbc.eval.latent import Latents, command_category, mirror_indices, read_latents
 from lwbc.errors import LwbcError
 
 

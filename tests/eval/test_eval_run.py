@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from lwbc.errors import LwbcError
-from lwbc.eval.cli import run_eval
+from lwbc.cli.eval import run_eval
 from lwbc.eval.policies import load_eval_policy
 from lwbc.eval.runner import plan_episodes, run_batch
 from lwbc.eval.suite import parse_suite
@@ -120,7 +120,8 @@ def test_student_and_teacher_compared_pairwise(tmp_path, library_path, teacher_c
 
 def test_onnx_teacher_matches_its_checkpoint(tmp_path, library_path, teacher_ckpt, eval_clips) -> None:
     """An exported teacher drives the task like the torch one (the residual is recovered exactly enough)."""
-    from lwbc.policies.checkpoint import build_module, read_checkpoint
+    from lwbc.policies.checkpoint import read_checkpoint
+    from lwbc.policies.loading import build_module
     from lwbc.policies.export import export_onnx
 
     meta, state = read_checkpoint(teacher_ckpt)

@@ -10,7 +10,7 @@ import pytest
 from clipfactory import make_clip
 
 from lwbc.errors import LwbcError
-from lwbc.eval.cli import run_eval
+from lwbc.cli.eval import run_eval
 from lwbc.eval.suite import parse_suite
 
 HEAD = 'format_version = 1\nname = "f"\n'

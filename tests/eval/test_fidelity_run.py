@@ -12,7 +12,8 @@ from clipfactory import make_clip
 from lwbc.errors import LwbcError
 from lwbc.eval.plan import parse_plan
 from lwbc.eval.rollout import run_plan
-from lwbc.policies.checkpoint import load_policy, make_contract, make_meta, save_checkpoint
+from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
+from lwbc.policies.loading import load_policy
 from lwbc.policies.students import make_student, make_student_cfg
 from lwbc.text.encoders import make_text_encoder
 

@@ -21,7 +21,8 @@ from lwbc.eval.mcap_log import (
 )
 from lwbc.eval.plan import parse_plan
 from lwbc.eval.rollout import count_falls, is_fallen, run_plan
-from lwbc.policies.checkpoint import load_policy, make_contract, make_meta, save_checkpoint
+from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
+from lwbc.policies.loading import load_policy
 from lwbc.policies.students import make_student, make_student_cfg
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg
 from lwbc.robot.joints import JOINT_NAMES_27, KEYPOINT_NAMES

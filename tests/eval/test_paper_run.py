@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from lwbc.errors import LwbcError
-from lwbc.eval.cli import run_eval
+from lwbc.cli.eval import run_eval
 from lwbc.eval.suite import parse_suite
 
 SUITE = """format_version = 1

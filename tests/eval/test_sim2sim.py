@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from lwbc.eval.cli import run_eval
-from lwbc.robot.external import mjcf_sha256, write_variant_mjcf
+from lwbc.cli.eval import run_eval
+from lwbc.robot.external import mjcf_sha256
+from lwbc.robot.variant import write_variant_mjcf
 
 SUITE = """format_version = 1
 name = "tiny"

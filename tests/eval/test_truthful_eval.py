@@ -130,7 +130,7 @@ def test_failures_are_written_and_old_files_still_load(tmp_path, builtin_clips, 
 
 def test_summary_counts_failure_reasons() -> None:
     """summary.json's failure_reasons: episodes, successes, per reason the count and median time, per clip."""
-    from lwbc.eval.cli import failure_counts
+    from lwbc.eval.evaluate import failure_counts
 
     rows = pd.DataFrame({"policy": "p", "episode": ["a#s0", "a#s0", "a#s1", "b#s0"], "item": ["a", "a", "a", "b"],
                          "metric": ["success", "keypoint_error_mm", "success", "success"],

@@ -11,14 +11,8 @@ import torch
 
 from lwbc.errors import LwbcError
 from lwbc.policies import checkpoint as ckpt
-from lwbc.policies.checkpoint import (
-    FORMAT_VERSION,
-    load_policy,
-    make_contract,
-    make_meta,
-    read_checkpoint,
-    save_checkpoint,
-)
+from lwbc.policies.checkpoint import FORMAT_VERSION, make_contract, make_meta, read_checkpoint, save_checkpoint
+from lwbc.policies.loading import load_policy
 from lwbc.policies.students import make_student, make_student_cfg
 from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
 from lwbc.robot.g1 import home_joint_pos

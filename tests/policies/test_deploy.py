@@ -14,7 +14,8 @@ import torch
 
 from lwbc.cli import main
 from lwbc.policies import export as ex
-from lwbc.policies.checkpoint import load_policy, make_contract, make_meta, read_checkpoint, save_checkpoint
+from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
+from lwbc.policies.loading import load_policy
 from lwbc.policies.deploy import DEPLOY_KEYS, read_deployment
 from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
 from lwbc.robot.g1 import make_g1_cfg, pd_gains

@@ -10,8 +10,10 @@ import pytest
 import torch
 
 from lwbc.errors import LwbcError
+from lwbc.cli.export import run_export
 from lwbc.policies import export as ex
-from lwbc.policies.checkpoint import load_policy, make_contract, make_meta, save_checkpoint
+from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
+from lwbc.policies.loading import load_policy
 from lwbc.policies.students import make_student, make_student_cfg
 from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
 from lwbc.text.encoders import HashingEncoder
@@ -42,7 +44,7 @@ def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
     ckpt = _checkpoint(kind, tmp / f"{kind}.pt")
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert ex.run_export(str(ckpt), str(tmp / f"{kind}.onnx"), as_json=True) == 0
+        assert run_export(str(ckpt), str(tmp / f"{kind}.onnx"), as_json=True) == 0
     return kind, ckpt, tmp / f"{kind}.onnx", out.getvalue()
 
 
@@ -86,7 +88,8 @@ def test_onnx_policy_acts_like_the_checkpoint(exported) -> None:
 def test_a_residual_teachers_targets_add_to_the_reference_angles(tmp_path: Path) -> None:
     """The tracking teacher's exported targets are reference_joint_pos + scale * raw, in torch and
     ONNX alike; without the reference angles the policy refuses to act."""
-    from lwbc.policies.checkpoint import build_module, read_checkpoint
+    from lwbc.policies.checkpoint import read_checkpoint
+    from lwbc.policies.loading import build_module
 
     ckpt = _checkpoint("teacher_residual", tmp_path / "t.pt")
     ex.export_onnx(build_module(*read_checkpoint(ckpt)), read_checkpoint(ckpt)[0], tmp_path / "t.onnx")
@@ -103,7 +106,8 @@ def test_a_residual_teachers_targets_add_to_the_reference_angles(tmp_path: Path)
 
 def test_parity_failure_is_loud(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """If onnxruntime disagreed with torch, export must fail rather than ship a wrong file."""
-    from lwbc.policies.checkpoint import build_module, read_checkpoint
+    from lwbc.policies.checkpoint import read_checkpoint
+    from lwbc.policies.loading import build_module
 
     meta, state = read_checkpoint(_checkpoint("teacher", tmp_path / "t.pt"))
     monkeypatch.setattr(ex, "PARITY_TOL", -1.0)
@@ -139,7 +143,8 @@ def test_parity_inputs_follow_the_networks_normaliser() -> None:
 @pytest.mark.parametrize("name", ["teacher", "cvae", "mlp"])
 def test_shipped_checkpoints_export_within_tolerance(name: str, tmp_path: Path) -> None:
     """Every checkpoint that ships with lwbc loads by name and exports to ONNX with parity."""
-    from lwbc.policies.checkpoint import build_module, read_checkpoint, shipped_names
+    from lwbc.policies.checkpoint import read_checkpoint, shipped_names
+    from lwbc.policies.loading import build_module
 
     if name not in shipped_names():
         pytest.skip(f"no shipped {name} checkpoint in this checkout")

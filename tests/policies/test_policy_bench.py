@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from lwbc.errors import LwbcError
-from lwbc.policies.bench import bench_student, run_bench_policy
+from lwbc.cli.bench import run_bench_policy
+from lwbc.policies.bench import bench_student
 
 
 def test_unknown_arch_lists_valid() -> None:

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from lwbc.errors import LwbcError
-from lwbc.robot.external import mjcf_sha256, write_variant_mjcf
+from lwbc.robot.external import mjcf_sha256
+from lwbc.robot.variant import write_variant_mjcf
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg
 from lwbc.robot.joints import JOINT_NAMES_27
 from lwbc.sim.batch import BatchedSim

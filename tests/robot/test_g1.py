@@ -9,7 +9,8 @@ import pytest
 from lwbc.errors import LwbcError
 from lwbc.robot.g1 import build_g1_model, build_g1_spec, joint_armature, make_g1_cfg, pd_gains
 from lwbc.robot.g1_table import MOTORS, TOTAL_MASS_KG
-from lwbc.robot.info import load_external_mjcf, model_summary, run_info
+from lwbc.cli.info import run_info
+from lwbc.robot.info import load_external_mjcf, model_summary
 from lwbc.robot.joints import (
     JOINT_NAMES_27, JOINT_NAMES_29, KEYPOINT_NAMES, joint_mirror_map, mirror_name, name_mirror_perm,
 )

@@ -178,7 +178,7 @@ def test_resume_refuses_another_text_encoder(tiny_clips, teacher_ckpt, tmp_path)
 
 def test_exported_student_loads_and_acts(tiny_clips, teacher_ckpt, tmp_path) -> None:
     """The final checkpoint is self-describing: load_policy rebuilds it and it outputs joint targets."""
-    from lwbc.policies.checkpoint import load_policy
+    from lwbc.policies.loading import load_policy
 
     tr = _trainer(tiny_clips, teacher_ckpt, tmp_path)
     tr.train(1, progress=False)
@@ -210,7 +210,7 @@ def test_run_train_student_writes_a_student_and_resumes(tiny_clips, teacher_ckpt
                                                         capsys) -> None:
     """The CLI entry point trains, reports JSON, refuses to overwrite a run and resumes it."""
     import lwbc.train.run as run_module
-    from lwbc.train.student_run import run_train_student
+    from lwbc.cli.train import run_train_student
 
     monkeypatch.setattr(run_module, "resolve_motions", lambda motions: (tiny_clips, "tiny"))
     kw = dict(teacher=teacher_ckpt, arch="mlp", encoder="hashing", preset="compact", motions="tiny",

@@ -47,7 +47,8 @@ def test_mirror_augmentation_doubles_the_batch_and_is_an_involution() -> None:
 
 def test_exported_teacher_checkpoint_reproduces_the_actor(tiny_clips, tmp_path) -> None:
     """The shipped-format teacher checkpoint gives the rsl-rl actor's mean action."""
-    from lwbc.policies.checkpoint import build_module, read_checkpoint
+    from lwbc.policies.checkpoint import read_checkpoint
+    from lwbc.policies.loading import build_module
 
     trainer = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "run", "tiny")
     trainer.train(1, progress=False)

@@ -117,7 +117,8 @@ def test_non_finite_parameters_stop_training(tiny_clips, tmp_path) -> None:
 def test_tracker_teacher_trains_logs_rsl_rl_tags_and_exports_its_contract(tiny_clips, tmp_path) -> None:
     """One iteration: standard rsl-rl tags logged; the exported checkpoint records the 204-d reference,
     10 Hz legs and per-joint action scales, and reproduces the actor's mean action."""
-    from lwbc.policies.checkpoint import build_module, read_checkpoint
+    from lwbc.policies.checkpoint import read_checkpoint
+    from lwbc.policies.loading import build_module
 
     cfg = make_teacher_train_cfg(num_envs=4, preset="tracker", num_steps_per_env=4, num_mini_batches=1)
     trainer = TeacherTrainer(cfg, tiny_clips, tmp_path / "run", "tiny")

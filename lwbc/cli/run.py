@@ -1,17 +1,35 @@
-"""Entry points of ``lwbc run`` (follow a timed command plan) and ``lwbc replay`` (re-render a rollout).
+"""``lwbc run --policy CKPT PLAN``: a student follows a timed plan of text commands; an MCAP rollout is recorded.
 
-Both print a short human-readable report (stdout; stderr with ``--json``, whose one JSON object
-is then the last line of stdout). Heavy modules are imported inside the functions: the replay
-module must be imported before MuJoCo so it can choose a headless OpenGL backend.
+The short human-readable report goes to stdout (stderr with ``--json``, whose one JSON object is
+then the last line of stdout).
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 from typing import Any, TextIO
 
 from lwbc.errors import LwbcError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``run`` subcommand."""
+    p = sub.add_parser("run", help="run a student through a timed command plan, recording an MCAP rollout",
+                       description="Run a student through a timed command plan, recording an MCAP rollout. --json "
+                                   "reports per plan line the command family, the behaviour signature and "
+                                   "command_fidelity against the built-in library.")
+    p.add_argument("--policy", required=True, help="student checkpoint (.pt / .onnx), or a shipped name: cvae, mlp")
+    p.add_argument("plan", help="plan file of '<text command>: <seconds>' lines, or - for stdin; a '[family] ' "
+                                "prefix names the command family scored (default: inferred from the text)")
+    p.add_argument("--out", default=None, help="output .mcap file (default: <plan name>.mcap here)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (randomisation, pushes)")
+    p.add_argument("--no-randomization", action="store_true", help="switch domain randomisation and pushes off")
+    p.add_argument("--text-rate", type=float, default=10.0, help="text-embedding refresh rate in Hz (divides 50)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=lambda args: run_run(policy=args.policy, plan=args.plan, out=args.out, seed=args.seed,
+                                                no_randomization=args.no_randomization,
+                                                text_rate_hz=args.text_rate, as_json=args.json))
 
 
 def default_rollout_path(plan: str) -> Path:
@@ -38,23 +56,24 @@ def format_summary(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _report(summary: dict[str, Any], as_json: bool) -> None:
-    text = format_summary(summary)
-    print(text, file=sys.stderr if as_json else sys.stdout)
-    if as_json:
-        from lwbc.cli import print_json
+def report_summary(summary: dict[str, Any], as_json: bool) -> None:
+    """Print a rollout summary: the text report, then (``as_json``) the JSON line."""
+    from lwbc.cli.output import print_json, print_text
 
+    print_text(format_summary(summary), as_json)
+    if as_json:
         print_json(summary)
 
 
 def run_run(policy: str, plan: str, out: str | None = None, seed: int = 0, no_randomization: bool = False,
             text_rate_hz: float = 10.0, as_json: bool = False, stdin: TextIO | None = None) -> int:
     """``lwbc run --policy CKPT PLAN``: one world follows the plan without resets; writes an MCAP rollout."""
+    from lwbc.cli.output import print_err
     from lwbc.eval.plan import read_plan
     from lwbc.eval.rollout import run_plan
-    from lwbc.policies.checkpoint import load_policy, resolve_checkpoint
-
     from lwbc.outputs import check_output_file
+    from lwbc.policies.checkpoint import resolve_checkpoint
+    from lwbc.policies.loading import load_policy
 
     if seed < 0:
         raise LwbcError(f"--seed must be >= 0, got {seed}")
@@ -75,43 +94,11 @@ def run_run(policy: str, plan: str, out: str | None = None, seed: int = 0, no_ra
     # per step on a busy 2-core machine with the default thread count).
     torch.set_num_threads(1)
     loaded = load_policy(checkpoint)
-    print(f"running {len(parsed.commands)} command(s), {parsed.duration_s:.2f} s, with {loaded.kind} "
-          f"{checkpoint} (seed {seed}, randomisation {'off' if no_randomization else 'on'})", file=sys.stderr)
+    print_err(f"running {len(parsed.commands)} command(s), {parsed.duration_s:.2f} s, with {loaded.kind} "
+              f"{checkpoint} (seed {seed}, randomisation {'off' if no_randomization else 'on'})")
     result = run_plan(loaded, parsed, out_path, seed=seed, randomize=not no_randomization,
                       text_rate_hz=text_rate_hz, checkpoint=checkpoint)
     summary = dict(result.summary, policy=str(checkpoint), plan=parsed.source)
-    _report(summary, as_json)
-    print(f"wrote {out_path}", file=sys.stderr)
+    report_summary(summary, as_json)
+    print_err(f"wrote {out_path}")
     return 0
-
-
-def run_replay(path: str, out: str | None = None, summary: bool = False, width: int = 640, height: int = 480,
-               fps: float | None = None, max_frames: int | None = None, as_json: bool = False) -> int:
-    """``lwbc replay FILE.mcap --out VIDEO.mp4|DIR`` (render) or ``--summary`` (no rendering)."""
-    from lwbc.analysis import replay  # first: it picks the OpenGL backend before MuJoCo loads
-
-    if not summary and out is None:
-        raise LwbcError("lwbc replay needs --out VIDEO.mp4 or --out FOLDER (PNG frames), or --summary")
-    if not summary:  # before reading or rendering anything (a huge frame used to surface as an OpenGL error)
-        from lwbc.limits import MAX_FPS, MAX_IMAGE_PIXELS, check_limit
-
-        check_limit("--width", width, 16384, minimum=16)
-        check_limit("--height", height, 16384, minimum=16)
-        check_limit("--width x --height (pixels)", width * height, MAX_IMAGE_PIXELS)
-        if fps is not None:
-            check_limit("--fps", fps, MAX_FPS, minimum=1e-3)
-        if max_frames is not None:
-            check_limit("--max-frames", max_frames, 10**7, minimum=1)
-    rollout = replay.read_rollout(path)
-    result = replay.summarize_rollout(rollout)
-    if not summary:
-        rendered = replay.render_rollout(rollout, out, width=width, height=height, fps=fps,  # type: ignore[arg-type]
-                                         max_frames=max_frames)
-        print(f"rendered {rendered['frames']} frames ({rendered['width']}x{rendered['height']}, "
-              f"{rendered['fps']:g} fps, MUJOCO_GL={rendered['gl_backend']}) -> {rendered['out']}", file=sys.stderr)
-        result["render"] = rendered
-    _report(result, as_json)
-    return 0
-
-
-__all__ = ["default_rollout_path", "format_summary", "run_run", "run_replay"]

@@ -1,4 +1,5 @@
-"""``lwbc eval SUITE --policy CKPT [--policy CKPT2]``: run a suite, write the result folder, report.
+"""Evaluate policies on a suite (``lwbc eval SUITE --policy CKPT [--policy CKPT2]``): run it, write the
+result folder, return the headline result.
 
 Result folder (``--out``, default ``eval/<suite name>``):
 
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import sys
+import logging
 from dataclasses import asdict
 from pathlib import Path
 from collections.abc import Callable
@@ -32,6 +33,8 @@ from lwbc.eval.policies import EvalPolicy, load_eval_policy
 from lwbc.eval.provenance import package_versions
 from lwbc.eval.stats import BOOTSTRAP_SEED, CONFIDENCE, NUM_RESAMPLES, bootstrap_mean_ci, paired_difference
 from lwbc.eval.suite import SuiteCfg, load_suite
+
+log = logging.getLogger(__name__)
 
 SUMMARY_FORMAT_VERSION = 1
 
@@ -181,11 +184,12 @@ def robot_identity(mjcf: str | None) -> dict[str, Any]:
             "physics_hz": round(1.0 / float(model.opt.timestep), 6), "total_mass_kg": round(float(model.body_mass.sum()), 4)}
 
 
-def run_eval(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
-             motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0,
-             finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
-             ray: str | None = None, ray_workers: int | None = None) -> int:
-    """Run ``suite`` for every ``--policy``, write the result folder, print the summary; exit status.
+def evaluate_suite(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
+                   motions: str = "builtin", resume: bool = False, threads: int = 0,
+                   finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
+                   ray: str | None = None, ray_workers: int | None = None) -> dict[str, Any]:
+    """Run ``suite`` for every ``--policy``, write the result folder; returns the headline result
+    (what ``lwbc eval`` prints).
 
     ``ray`` runs the units on a Ray cluster (:mod:`lwbc.eval.distributed`): '' starts a local one,
     ``auto`` or ``HOST:PORT`` joins one; ``ray_workers`` caps its workers (default one per CPU). The
@@ -194,9 +198,10 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     ``mjcf`` evaluates every policy on that external G1 model instead of the built-in one (sim2sim,
     :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
 
-    ``finish`` runs on the written folder before the summary is printed (the command line builds
-    ``report.md`` with it, a later stage than this one); what it returns joins the printed result."""
-    from lwbc.eval.runner import plan_episodes, run_suite
+    ``finish`` runs on the written folder before the result is returned (the command line builds
+    ``report.md`` with it, a later stage than this one); what it returns joins the result."""
+    from lwbc.eval.planning import plan_episodes
+    from lwbc.eval.runner import run_suite
     from lwbc.robot.g1 import make_g1_cfg
     from lwbc.train.run import resolve_motions
 
@@ -248,8 +253,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
         run_file.write_text(json.dumps(identity, indent=2))
         rows = run_suite(cfg, clips, loaded, out_dir, resume, episode_commands, threads, command_table, executor)
     except KeyboardInterrupt:
-        print(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "
-              "to finish the rest", file=sys.stderr)
+        log.warning(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "
+                    "to finish the rest")
         raise
     finally:
         if executor is not None:
@@ -273,14 +278,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
         result["ray"] = executor.report()
     if finish is not None:
         result.update(finish(out_dir))
-    if as_json:
-        from lwbc.cli import print_json
-
-        print_json(result)
-    else:
-        print(json.dumps(result, indent=2))
-    return 0
+    return result
 
 
 __all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "robot_identity",
-           "run_eval"]
+           "evaluate_suite"]

@@ -1,0 +1,33 @@
+"""``lwbc export``: deployable ONNX, a teacher in rsl-rl's checkpoint layout, the sim2sim variant G1 as MJCF."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``export`` subcommand."""
+    p = sub.add_parser("export", help="export a policy to deployable ONNX (checked against torch) or rsl-rl's "
+                       "checkpoint layout; write the sim2sim variant G1 as MJCF")
+    p.add_argument("--policy", default=None, help="checkpoint file, or a shipped name: teacher, cvae, mlp")
+    p.add_argument("--onnx", default=None, help="output .onnx file (deployment metadata included)")
+    p.add_argument("--rsl-rl", default=None, help="[teacher] output .pt that rsl-rl's OnPolicyRunner.load reads")
+    p.add_argument("--mjcf", default=None, help="output .xml: the variant G1 (other masses, friction, collision "
+                   "geometry, joint order) for `lwbc eval --mjcf`")
+    p.add_argument("--variant-seed", type=int, default=0, help="[--mjcf] seed of the variant's perturbations")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=lambda args: run_export(policy=args.policy, onnx_path=args.onnx, as_json=args.json,
+                                                   rsl_rl_path=args.rsl_rl, mjcf_path=args.mjcf,
+                                                   variant_seed=args.variant_seed))
+
+
+def run_export(policy: str | None, onnx_path: str | None = None, as_json: bool = False,
+               rsl_rl_path: str | None = None, mjcf_path: str | None = None, variant_seed: int = 0) -> int:
+    """Write the requested files (what each holds goes to stderr); one JSON object with ``as_json``."""
+    from lwbc.cli.output import print_json
+    from lwbc.policies.export import export_files
+
+    result = export_files(policy, onnx_path, rsl_rl_path=rsl_rl_path, mjcf_path=mjcf_path, variant_seed=variant_seed)
+    if as_json:
+        print_json(result)
+    return 0
