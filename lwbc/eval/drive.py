@@ -232,13 +232,6 @@ def action_rate_per_step(targets_rad: np.ndarray, dt_s: float) -> np.ndarray:
     return out
 
 
-def yaw_of(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Heading angle (rad) of orientations (..., 4, wxyz) about world z."""
-    q = np.asarray(quat_wxyz, np.float64)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 def to_heading_frame(xy_w: np.ndarray, yaw_rad: float) -> np.ndarray:
     """World-frame planar vectors (..., 2) in the frame of heading ``yaw_rad`` (x forward, y left)."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
@@ -284,5 +277,5 @@ def first_fall_steps(fallen: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "is_fallen", "fall_onsets", "count_falls", "Controller", "Trace", "make_free_task", "rollout", "policy_controller", "StudentAdapter",
-           "jerk_per_step", "action_rate_per_step", "yaw_of", "to_heading_frame", "no_perturbations", "steps_for",
+           "jerk_per_step", "action_rate_per_step", "to_heading_frame", "no_perturbations", "steps_for",
            "clip_index_of", "experiment_rows", "first_fall_steps"]

@@ -33,10 +33,11 @@ from lwbc.errors import LwbcError, choices_message
 from lwbc.eval import metrics as M
 from lwbc.eval.command_fidelity import ReferenceSignatures, metric_names, trace_fidelity
 from lwbc.eval.drive import (StudentAdapter, Trace, experiment_rows, first_fall_steps, make_free_task, rollout,
-                             steps_for, to_heading_frame, yaw_of)
+                             steps_for, to_heading_frame)
 from lwbc.eval.policies import EvalPolicy
 from lwbc.eval.fidelity import family_of_clip, family_spec
 from lwbc.eval.suite import GENERALIZATION_CATEGORIES, GeneralizationCfg
+from lwbc.math import yaw_of_quat
 from lwbc.sim.randomization import RandomizationCfg
 
 METRICS: tuple[str, ...] = ("motion_quality", "retrieval_accuracy", "success")
@@ -80,7 +81,7 @@ def motion_descriptor(joint_pos: np.ndarray, root_pos_w: np.ndarray, root_quat_w
                       dt_s: float) -> np.ndarray:
     """Phase-free description of a motion (T frames): see the module docstring."""
     q, root = np.asarray(joint_pos, np.float64), np.asarray(root_pos_w, np.float64)
-    yaw = np.unwrap(yaw_of(root_quat_wxyz))
+    yaw = np.unwrap(yaw_of_quat(root_quat_wxyz))
     duration_s = max(len(q) - 1, 1) * dt_s
     vel = to_heading_frame(root[-1, :2] - root[0, :2], float(yaw[0])) / duration_s
     yaw_rate = (yaw[-1] - yaw[0]) / duration_s

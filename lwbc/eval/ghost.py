@@ -17,22 +17,7 @@ from typing import Any
 import numpy as np
 
 from lwbc.eval.fidelity import family_of_clip
-
-
-def _yaw(quat_wxyz: np.ndarray) -> float:
-    w, x, y, z = quat_wxyz
-    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+from lwbc.math import quat_mul, yaw_of_quat, yaw_quat
 
 
 def reference_clip_index(family: dict[str, Any], clips: list) -> int | None:
@@ -68,7 +53,7 @@ class CommandGhost:
             return None
         first = self.ref.frame(np.array([clip]), np.array([0.0]))
         if self._anchor is None or self._anchor[0] != command_index:
-            shift = _yaw(robot_qpos[3:7]) - _yaw(first.root_quat_w[0])
+            shift = float(yaw_of_quat(robot_qpos[3:7])) - float(yaw_of_quat(first.root_quat_w[0]))
             self._anchor = (command_index, np.asarray(robot_qpos[:2], np.float64).copy(), shift)
         _, origin_xy, shift = self._anchor
         now = self.ref.frame(np.array([clip]), np.array([min(local_time_s, self.durations[command_index])]))
@@ -81,7 +66,7 @@ class CommandGhost:
             return (p - start) @ rot.T + offset
 
         pos = place(now.root_pos_w[0])
-        quat = _quat_mul(_yaw_quat(shift), now.root_quat_w[0])
+        quat = quat_mul(yaw_quat(shift), now.root_quat_w[0])
         qpos = np.concatenate([pos, quat / np.linalg.norm(quat), now.joint_pos[0]])
         return qpos, place(now.keypoint_pos_w[0])
 

@@ -29,10 +29,10 @@ import numpy as np
 from lwbc.eval import metrics as M
 from lwbc.eval.command_fidelity import SCORE_METRICS, ReferenceSignatures, resolve_family, trace_fidelity
 from lwbc.eval.drive import (StudentAdapter, Trace, action_rate_per_step, clip_index_of, experiment_rows,
-                             first_fall_steps, jerk_per_step, make_free_task, rollout, steps_for, to_heading_frame,
-                             yaw_of)
+                             first_fall_steps, jerk_per_step, make_free_task, rollout, steps_for, to_heading_frame)
 from lwbc.eval.policies import EvalPolicy
 from lwbc.eval.suite import InterpolationCfg
+from lwbc.math import yaw_of_quat
 from lwbc.sim.randomization import RandomizationCfg
 
 METHODS: tuple[str, ...] = ("latent", "text")
@@ -68,7 +68,7 @@ def planned_metrics(cfg: InterpolationCfg, can_blend_latent: bool) -> set[tuple[
 
 def _episode_values(trace: Trace, w: int) -> dict[str, float]:
     base = trace.base_pos_w[w]
-    yaw0 = float(yaw_of(trace.base_quat_wxyz[w, 0]))
+    yaw0 = float(yaw_of_quat(trace.base_quat_wxyz[w, 0]))
     return {"jerk_m_per_s3": float(np.nanmean(jerk_per_step(base, trace.dt_s))) if trace.steps >= 4 else 0.0,
             "action_rate_rad_per_s": float(np.nanmean(action_rate_per_step(trace.targets_rad[w], trace.dt_s)))
             if trace.steps >= 2 else 0.0,

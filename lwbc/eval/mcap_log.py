@@ -58,6 +58,7 @@ import lwbc
 from lwbc.errors import LwbcError, choices_message
 from lwbc.eval import foxglove as fx
 from lwbc.eval.provenance import file_sha256, package_versions
+from lwbc.math import quat_conj, quat_mul
 from lwbc.robot.joints import KEYPOINT_NAMES
 
 ROLLOUT_FORMAT_VERSION = 2
@@ -185,14 +186,6 @@ def _stamp(time_s: float) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise Hamilton product of (K, 4) wxyz quaternions."""
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=1)
-
-
 class LinkPoses:
     """Every link's pose relative to its parent link, from a qpos (forward kinematics)."""
 
@@ -211,8 +204,7 @@ class LinkPoses:
         p, c = self.parent_ids, self.child_ids
         rot_p = self.data.xmat[p].reshape(-1, 3, 3)
         trans = np.einsum("kji,kj->ki", rot_p, pos[c] - pos[p])
-        conj = quat[p] * np.array([1.0, -1.0, -1.0, -1.0])
-        return trans, _quat_mul(conj, quat[c])
+        return trans, quat_mul(quat_conj(quat[p]), quat[c])
 
 
 class RolloutWriter:

@@ -44,6 +44,7 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.errors import LwbcError
+from lwbc.math import wrap_angle_rad, yaw_of_quat
 
 STABILITY_STEPS = 1000
 """Control steps an episode must survive to count as stable (20 s at 50 Hz)."""
@@ -104,21 +105,9 @@ def _reduce(values: np.ndarray, reduce: str) -> float:
 
 
 # -- the success rule ------------------------------------------------------------------------------
-def yaw_rad(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Heading (rad, about world z) of orientations (..., 4)."""
-    q = np.asarray(quat_wxyz, np.float64)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def wrap_angle_rad(angle: np.ndarray) -> np.ndarray:
-    """Angles wrapped into [-pi, pi)."""
-    return (np.asarray(angle, np.float64) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def yaw_error_deg(quat_wxyz: np.ndarray, ref_quat_wxyz: np.ndarray) -> np.ndarray:
     """(...,) absolute heading difference in degrees, wrapped (359 deg and 1 deg are 2 deg apart)."""
-    return np.degrees(np.abs(wrap_angle_rad(yaw_rad(quat_wxyz) - yaw_rad(ref_quat_wxyz))))
+    return np.degrees(np.abs(wrap_angle_rad(yaw_of_quat(quat_wxyz) - yaw_of_quat(ref_quat_wxyz))))
 
 
 def is_fallen(base_pos_w: np.ndarray, base_quat_wxyz: np.ndarray) -> np.ndarray:
@@ -200,7 +189,7 @@ def compute_root_relative_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keyp
 
 def _heading_frame(kp: np.ndarray, root: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """Keypoints relative to the pelvis, turned by minus the pelvis heading (x forward, y left)."""
-    yaw = yaw_rad(quat)[:, None]
+    yaw = yaw_of_quat(quat)[:, None]
     rel = kp - root[:, None, :]
     c, s = np.cos(yaw), np.sin(yaw)
     return np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
@@ -343,7 +332,7 @@ __all__ = [
     "FALL_HEIGHT_M", "MAX_TILT_DEG", "MAX_KEYPOINT_ERROR_M", "MAX_YAW_ERROR_DEG", "FAILURE_REASONS",
     "REASON_SIM_FAILURE", "REASON_FALL", "REASON_LOST_TRACKING", "REASON_HEADING_LOST", "HAND_KEYPOINTS",
     "FOOT_KEYPOINTS", "CONTACT_FORCE_N", "LOADED_FOOT_FORCE_N", "REF_CONTACT_HEIGHT_M", "REF_CONTACT_SPEED_M_PER_S",
-    "MIN_SWING_STEPS", "yaw_rad", "wrap_angle_rad", "yaw_error_deg", "is_fallen", "mean_keypoint_distance_m",
+    "MIN_SWING_STEPS", "wrap_angle_rad", "yaw_error_deg", "is_fallen", "mean_keypoint_distance_m",
     "judge_step", "first_failure", "compute_success", "compute_stability", "compute_motion_quality",
     "compute_keypoint_error_mm", "compute_root_relative_keypoint_error_mm", "compute_local_keypoint_error_mm",
     "compute_root_position_error_m", "compute_root_yaw_error_deg", "compute_root_velocity_error",

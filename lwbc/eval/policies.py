@@ -105,7 +105,7 @@ class HomePolicy(EvalPolicy):
 
 def reference_state(task: TrackingTask) -> tuple[np.ndarray, np.ndarray]:
     """(N, nq) / (N, nv) simulator state of every world's reference at the task's current time."""
-    from lwbc.sim.observations import quat_to_rotmat
+    from lwbc.math import quat_to_rotmat
 
     f = task.ref.frame(task.clip, task.time_s)
     qpos = np.concatenate([f.root_pos_w + task.ref_offset_w, f.root_quat_w, f.joint_pos], axis=1)

@@ -31,10 +31,8 @@ import numpy as np
 from lwbc.errors import LwbcError
 from lwbc.robot.g1 import ROOT_BODY, build_g1_model
 from lwbc.robot.sensors import sensor_index
-from lwbc.sim.observations import (
-    build_privileged_obs, build_proprio_obs, build_teacher_state, projected_gravity,
-    quat_to_rotmat, to_base_frame, to_world_frame,
-)
+from lwbc.math import quat_to_rotmat
+from lwbc.sim.observations import build_privileged_obs, build_proprio_obs, build_teacher_state, projected_gravity, to_base_frame, to_world_frame
 from lwbc.sim.randomization import PushScheduler, apply_world_params, sample_reset, sample_world_params, term_rngs
 from lwbc.sim.stepper import (  # SimCfg, StepInfo, make_sim_cfg, available_cores: re-exported for callers
     CONTROL_SPEC, FULL_STATE, RolloutStepper, SimCfg, StepInfo, available_cores, forward_world, make_sim_cfg,

@@ -10,29 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.errors import LwbcError
+from lwbc.math import quat_to_rotmat
 from lwbc.sim.layout import (
     PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, STUDENT_HISTORY_RATE_HZ, STUDENT_HISTORY_STEPS,
     TEACHER_STATE_LAYOUT, Layout, offsets, size,
 )
-
-
-def quat_to_rotmat(quat_wxyz: np.ndarray) -> np.ndarray:
-    """(N, 4) quaternions (w, x, y, z) -> (N, 3, 3) rotation matrices (body to world)."""
-    # written out rather than scipy's Rotation: this runs several times per control step on
-    # small batches, where the object construction would dominate
-    q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - w * z)
-    out[..., 0, 2] = 2 * (x * z + w * y)
-    out[..., 1, 0] = 2 * (x * y + w * z)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - w * x)
-    out[..., 2, 0] = 2 * (x * z - w * y)
-    out[..., 2, 1] = 2 * (y * z + w * x)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return out
 
 
 def to_base_frame(rot_wb: np.ndarray, vec_w: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from lwbc.errors import LwbcError
+from lwbc.math import quat_conj, quat_mul
 
 
 class ClipLike(Protocol):
@@ -41,24 +42,12 @@ class ReferenceFrame:
     keypoint_pos_w: np.ndarray   # (N, K, 3)
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ], axis=-1)
-
-
 def _angular_velocity_w(quat: np.ndarray, fps: float) -> np.ndarray:
     """World-frame angular velocity from consecutive orientations (central differences)."""
     q = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
     nxt = np.concatenate([q[1:], q[-1:]])
     prv = np.concatenate([q[:1], q[:-1]])
-    conj = prv * np.array([1.0, -1.0, -1.0, -1.0])
-    dq = _quat_mul(nxt, conj)  # rotation from prv to nxt, world frame
+    dq = quat_mul(nxt, quat_conj(prv))  # rotation from prv to nxt, world frame
     dq *= np.sign(dq[:, :1] + 1e-12)
     angle = 2.0 * np.arctan2(np.linalg.norm(dq[:, 1:], axis=-1), dq[:, 0])
     axis = dq[:, 1:] / np.maximum(np.linalg.norm(dq[:, 1:], axis=-1, keepdims=True), 1e-12)

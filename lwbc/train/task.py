@@ -47,7 +47,7 @@ from lwbc.errors import LwbcError, choices_message
 from lwbc.robot.joints import HIP_JOINTS, JOINT_NAMES_27, LEG_JOINTS, UPPER_BODY_COMMAND_JOINTS
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS
-from lwbc.sim.observations import quat_to_rotmat
+from lwbc.math import quat_to_rotmat
 from lwbc.sim.randomization import RandomizationCfg, make_randomization_cfg
 from lwbc.train import rewards as R
 from lwbc.train import terms as TM

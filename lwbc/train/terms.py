@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
-from lwbc.sim.observations import quat_to_rotmat
+from lwbc.math import quat_to_rotmat, yaw_of_rotmat
 from lwbc.train import rewards as R
 from lwbc.train import tracker_rewards as T
 
@@ -95,7 +95,7 @@ class StepInputs:
     @cached_property
     def heading_err_rad(self) -> np.ndarray:
         """(N,) absolute heading difference to the reference pelvis, in [0, pi]."""
-        d = T.yaw_of(self.sim.rot_wb) - T.yaw_of(self.ref_rot_wb)
+        d = yaw_of_rotmat(self.sim.rot_wb) - yaw_of_rotmat(self.ref_rot_wb)
         return np.abs(np.arctan2(np.sin(d), np.cos(d)))
 
 

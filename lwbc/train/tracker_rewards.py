@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lwbc.math import yaw_of_rotmat, yaw_rotmat
+
 ANCHOR_POS_SIGMA_M = 0.3
 ANCHOR_ORI_SIGMA_RAD = 0.4
 BODY_POS_SIGMA_M = 0.3
@@ -25,24 +27,11 @@ SOFT_LIMIT_FRACTION = 0.95
 """Joint-limit penalty starts at this fraction of each joint's range (centred)."""
 
 
-def yaw_of(rot_wb: np.ndarray) -> np.ndarray:
-    """Heading (rad) of base-to-world rotations (N, 3, 3): the angle of the body x axis in the floor plane."""
-    return np.arctan2(rot_wb[:, 1, 0], rot_wb[:, 0, 0])
-
-
-def yaw_rotation(yaw: np.ndarray) -> np.ndarray:
-    """(N,) yaw angles -> (N, 3, 3) rotations about world z."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros(yaw.shape + (3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1], out[..., 2, 2] = c, -s, s, c, 1.0
-    return out
-
-
 def heading_frame_positions(pos_w: np.ndarray, anchor_pos_w: np.ndarray, anchor_rot_wb: np.ndarray) -> np.ndarray:
     """Positions (N, K, 3) relative to the anchor, in its yaw-only frame (height kept, tilt not removed)."""
     rel = pos_w - anchor_pos_w[:, None, :]
     rel[..., 2] = pos_w[..., 2]  # heights stay absolute: the floor is the same for both
-    rot = yaw_rotation(yaw_of(anchor_rot_wb))
+    rot = yaw_rotmat(yaw_of_rotmat(anchor_rot_wb))
     return np.einsum("nji,nkj->nki", rot, rel)
 
 

@@ -9,9 +9,8 @@ from lwbc.errors import LwbcError
 from lwbc.robot.joints import KEYPOINT_NAMES
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.layout import PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, TEACHER_STATE_LAYOUT, offsets
-from lwbc.sim.observations import (
-    ObservationHistory, build_proprio_obs, projected_gravity, quat_to_rotmat, to_base_frame,
-)
+from lwbc.math import quat_to_rotmat
+from lwbc.sim.observations import ObservationHistory, build_proprio_obs, projected_gravity, to_base_frame
 
 P, T, V = offsets(PROPRIO_LAYOUT), offsets(TEACHER_STATE_LAYOUT), offsets(PRIVILEGED_LAYOUT)
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from lwbc.math import yaw_rotmat
 from lwbc.train import tracker_rewards as T
 from lwbc.train.reference import reference_foot_contact
 
 
 def _yaw(deg: float, n: int = 1) -> np.ndarray:
-    return T.yaw_rotation(np.full(n, np.deg2rad(deg)))
+    return yaw_rotmat(np.full(n, np.deg2rad(deg)))
 
 
 def test_anchor_orientation_fails_a_robot_that_does_not_turn() -> None:
