@@ -1,8 +1,10 @@
 """``lwbc motion build`` and ``lwbc motion info``: human motion in, versioned G1 motion library out.
 
-A clip that fails to load or to retarget is reported with its name and skipped; the library is
-still written from the others (exit status 0, failures listed on stderr and in the JSON).
-Only when no clip at all survives is nothing written (exit status 2). Every clip is checked for
+A clip that fails to load or to retarget is reported once, with its name, and skipped; the
+library is still written from the others (exit status 0, failures listed on stderr and in the
+JSON). Progress is one plain line per clip on stderr (no progress bar, so logs stay readable).
+Only when no clip at all survives is nothing written (exit status 2, one error line that does not
+repeat the per-clip lines). Every clip is checked for
 feasibility (:mod:`lwbc.motion.check`): the report is stored with the clip in the library
 header, each infeasible clip is named on stderr, and ``--strict`` leaves infeasible clips out.
 """
@@ -113,22 +115,43 @@ def clip_from_result(motion: HumanMotion, result: RetargetResult) -> MotionClip:
     )
 
 
+def _fold(text: object) -> str:
+    """A message on one line (retargeting errors may span several)."""
+    return " ".join(str(text).split())
+
+
 def retarget_motions(motions: Iterable[HumanMotion], retargeter: G1Retargeter,
                      progress: bool = True) -> tuple[list[MotionClip], list[Failure]]:
-    """Retarget each motion; a clip whose retargeting fails is recorded and skipped."""
-    from tqdm import tqdm
+    """Retarget each motion; a clip whose retargeting fails is recorded and skipped.
 
+    With ``progress`` each clip gets one line on stderr when it is done: its number, name and
+    frames, keypoint error and time, or why it was skipped (the only place that reason is printed).
+    """
     clips, failures = [], []
     motions = list(motions)
-    bar = tqdm(motions, desc="retarget", unit="clip", file=sys.stderr, disable=not progress, leave=False)
-    for motion in bar:
-        bar.set_postfix_str(motion.name)
+    for number, motion in enumerate(motions, start=1):
+        start = time.perf_counter()
         try:
-            clips.append(clip_from_result(motion, retargeter.retarget(motion)))
+            clip = clip_from_result(motion, retargeter.retarget(motion))
         except RETARGET_ERRORS as error:
-            failures.append(Failure(motion.name, "retarget", str(error)))
-    bar.close()
+            failures.append(Failure(motion.name, "retarget", _fold(error)))
+            note = f"skipped (retarget failed): {failures[-1].error}"
+        else:
+            clips.append(clip)
+            note = (f"{clip.num_frames} frames, mean keypoint error "
+                    f"{100.0 * clip.stats['mean_keypoint_err_m']:.2f} cm, {time.perf_counter() - start:.1f} s")
+        if progress:
+            print(f"retarget {number}/{len(motions)} {motion.name}: {note}", file=sys.stderr, flush=True)
     return clips, failures
+
+
+def _no_motion_error(path: str | None, failures: Sequence[Failure]) -> LwbcError:
+    """One line for a source none of whose files loaded: the count and the first reasons."""
+    if not failures:
+        return LwbcError("the source holds no motions")
+    shown = [f.error if f.error.startswith(f.clip) else f"{f.clip}: {f.error}" for f in failures[:3]]
+    more = f"; and {len(failures) - 3} more" if len(failures) > 3 else ""
+    return LwbcError(f"nothing to build from {path}: no file loaded ({'; '.join(shown)}{more})")
 
 
 def build_motion_library(motions: Iterable[HumanMotion], cfg: RetargetCfg | None = None,
@@ -172,18 +195,20 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
     sources = sorted(Path(path).rglob("*")) if path and Path(path).is_dir() else [path, manifest]
     check_output_file(out, "--out", (".npz",), inputs=[*sources, manifest])
     motions, failures = load_source(source, path, manifest, fps)
+    failures = [dataclasses.replace(f, error=_fold(f.error)) for f in failures]
+    if not motions:  # nothing loaded: the reasons go into the one error line, not also above it
+        raise _no_motion_error(path, failures)
     motions = select_motions(motions, clips, max_clips)
+    for f in failures:  # once each, before the (long) retargeting starts
+        print(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}", file=sys.stderr)
     start = time.perf_counter()
     config = {"source": source, "path": path, "manifest": manifest, "fps_override": fps, "strict": strict,
               "lwbc_version": lwbc_version, "load_failures": [f.as_dict() for f in failures]}
     library, retarget_failures = build_motion_library(motions, make_retarget_cfg(num_dof), config)
     failures += retarget_failures
     wall_s = time.perf_counter() - start
-    for f in failures:
-        print(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}", file=sys.stderr)
-    if library is None:
-        raise LwbcError(f"no clip could be retargeted ({len(failures)} failures; first: "
-                        f"{failures[0].clip}: {failures[0].error})" if failures else "the source holds no motions")
+    if library is None:  # each clip's reason is already on its progress line
+        raise LwbcError(f"no clip could be retargeted ({len(motions)} tried, each reason above); nothing written")
     trimmed = [{"clip": c.name, "blend_in_frames": int(c.source["blend_in_frames"])}
                for c in library.clips if c.source.get("blend_in_frames")]
     for t in trimmed:

@@ -93,7 +93,12 @@ def test_failing_clip_is_skipped_and_reported(tmp_path: Path, capsys: pytest.Cap
     rc = cli.main(["motion", "build", "--source", "builtin", "--out", str(out), "--json"])
     captured = capsys.readouterr()
     assert rc == 0
-    assert "skipped collapsed (retarget failed)" in captured.err
+    lines = captured.err.splitlines()
+    # one plain progress line per clip (no progress-bar carriage returns), the failure said once
+    assert "\r" not in captured.err and [line.split(":")[0] for line in lines[:3]] == [
+        "retarget 1/3 collapsed", "retarget 2/3 stand_still", "retarget 3/3 wave_right_hand"]
+    assert lines[0].startswith("retarget 1/3 collapsed: skipped (retarget failed): ")
+    assert sum("collapsed" in line for line in lines) == 1
     summary = last_json(captured.out)
     assert [f["clip"] for f in summary["failures"]] == ["collapsed"]
     assert load_motion_library(out).names == ("stand_still", "wave_right_hand")
@@ -120,8 +125,23 @@ def test_nothing_written_when_every_clip_fails(tmp_path: Path, capsys: pytest.Ca
     monkeypatch.setattr(build, "load_source", lambda *a, **k: ([broken_motion()], []))
     out = tmp_path / "lib.npz"
     assert cli.main(["motion", "build", "--source", "builtin", "--out", str(out)]) == 2
-    assert "no clip could be retargeted" in capsys.readouterr().err
+    lines = capsys.readouterr().err.splitlines()
+    # the clip's progress line gives the reason; the error line does not repeat it
+    assert len(lines) == 2 and lines[0].startswith("retarget 1/1 collapsed: skipped (retarget failed): ")
+    assert lines[1] == "lwbc: error: no clip could be retargeted (1 tried, each reason above); nothing written"
     assert not out.exists()
+
+
+def test_a_folder_where_nothing_loads_is_one_error_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """No progress stub, no separate 'skipped' lines: one line naming each file's reason once."""
+    folder = tmp_path / "bvh"
+    folder.mkdir()
+    (folder / "a.bvh").write_text("HIERARCHY\nROOT Hips\n")
+    (folder / "b.bvh").write_text("garbage\n")
+    assert cli.main(["motion", "build", "--source", "bvh", str(folder), "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"lwbc: error: nothing to build from {folder}: no file loaded (")
+    assert err.count("a.bvh") == 1 and err.count("b.bvh") == 1 and not (tmp_path / "x.npz").exists()
 
 
 @pytest.mark.parametrize("argv, message", [
