@@ -12,8 +12,11 @@ step. The adapters hide how each kind is driven:
 - ``.onnx`` exports behave exactly like their checkpoints;
 - test controllers need no checkpoint and are the metrics' own regression tests:
   ``test:reference`` (PD targets = the reference joint angles, a perfect-knowledge baseline),
-  ``test:stand`` (PD targets held at the home pose whatever happens; ``test:home`` is the same
-  controller under its older name) and ``test:kinematic`` (no dynamics: the simulator state is
+  ``test:stand`` (a robot that stands still: the simulator state is pinned to the reference's
+  start pose every control step, so it can neither fall nor move, and every failure it gets is
+  the rule noticing that it does not do what the clip does), ``test:home`` (PD targets held at
+  the home pose whatever happens: a real, dynamic do-nothing controller, which a push or a
+  randomised reset can knock over) and ``test:kinematic`` (no dynamics: the simulator state is
   set to the reference's every control step, so every tracking error is the measurement's own).
 
 Loading checks the checkpoint's observation/action contract against this lwbc's, so a policy
@@ -96,7 +99,7 @@ class ReferencePolicy(EvalPolicy):
 
 
 class HomePolicy(EvalPolicy):
-    """``test:stand``: hold the home pose whatever happens (a policy that ignores every input)."""
+    """``test:home``: hold the home pose by PD whatever happens (a policy that ignores every input)."""
 
     def targets(self, task: TrackingTask) -> np.ndarray:
         """The home joint angles for every world."""
@@ -131,6 +134,31 @@ class KinematicPolicy(ReferencePolicy):
         """Put every world at its reference state of the task's current time."""
         qpos, qvel = reference_state(task)
         task.sim.teleport(np.arange(task.num_envs), qpos, qvel)
+
+
+class StillPolicy(EvalPolicy):
+    """``test:stand``: stand still at the reference's start pose, kinematically, for the whole episode.
+
+    Why kinematic: a do-nothing PD controller (``test:home``) falls under the tracking suite's
+    randomised resets and pushes, and a fall hides what the success rule must show -- that a robot
+    which stays where it started fails every clip that turns or travels ("heading lost" or "lost
+    tracking") and passes one that stands. The pose is the reference state at the batch's start
+    (velocities zero), set with :meth:`BatchedSim.teleport` before and after every step.
+    """
+
+    def start(self, task: TrackingTask, commands: list[str]) -> None:
+        """Remember every world's start pose (the reference's state at the current time)."""
+        qpos, qvel = reference_state(task)
+        self._qpos, self._qvel = qpos.copy(), np.zeros_like(qvel)
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """Pin the state to the start pose, then hold its joint angles."""
+        self.after_step(task)
+        return self._qpos[:, 7:].copy()
+
+    def after_step(self, task: TrackingTask) -> None:
+        """Put every world back at its start pose."""
+        task.sim.teleport(np.arange(task.num_envs), self._qpos, self._qvel)
 
 
 class TeacherEval(EvalPolicy):
@@ -221,7 +249,7 @@ def load_eval_policy(spec: str) -> EvalPolicy:
     from lwbc.policies.checkpoint import KINDS, load_policy, read_checkpoint, resolve_checkpoint
 
     if spec.startswith("test:"):
-        classes = {"test:reference": ReferencePolicy, "test:stand": HomePolicy, "test:home": HomePolicy,
+        classes = {"test:reference": ReferencePolicy, "test:stand": StillPolicy, "test:home": HomePolicy,
                    "test:kinematic": KinematicPolicy}
         if spec not in classes:
             raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))

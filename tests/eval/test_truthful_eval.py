@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from lwbc.errors import LwbcError
-from lwbc.eval.policies import KinematicPolicy, HomePolicy, load_eval_policy
+from lwbc.eval.policies import HomePolicy, KinematicPolicy, StillPolicy, load_eval_policy
 from lwbc.eval.results import CSV_COLUMNS, read_metrics_csv
 from lwbc.eval.runner import make_eval_task_cfg, plan_episodes, run_batch
 from lwbc.eval.suite import load_suite, parse_suite
@@ -63,6 +63,51 @@ def kinematic_tracking(builtin_clips) -> dict:
             run_batch(suite, builtin_clips, load_eval_policy("test:kinematic"), episodes, seed=0)}
 
 
+def _largest_turn_deg_and_travel_m(clip) -> tuple[float, float]:
+    """How far the clip's own root turns (deg) and travels (m) from its first frame."""
+    from lwbc.eval.metrics import yaw_rad
+
+    yaw = np.unwrap(yaw_rad(clip.root_quat_wxyz))
+    travel = np.linalg.norm(clip.root_pos_w[:, :2] - clip.root_pos_w[:1, :2], axis=1)
+    return float(np.rad2deg(np.abs(yaw - yaw[0]).max())), float(travel.max())
+
+
+def test_standing_still_under_pushes_fails_every_turn_and_walk_for_the_right_reason(builtin_clips) -> None:
+    """The shipped tracking suite (randomisation and pushes on): test:stand fails every built-in clip that
+    turns more than 50 deg or travels more than 0.6 m ("heading lost" or "lost tracking", never a fall) and
+    passes every clip that turns less than 40 deg and travels less than 0.4 m (margins around the rule's
+    45 deg and 0.5 m, so that no clip decides the test by sitting on a threshold)."""
+    suite = load_suite("tracking")
+    suite = replace(suite, episodes=replace(suite.episodes, seeds=1))
+    ended = {e.clip: (steps, failure, m) for e, steps, failure, m in
+             run_batch(suite, builtin_clips, load_eval_policy("test:stand"), plan_episodes(suite, builtin_clips, 0.02),
+                       seed=0)}
+    moving = still = 0
+    for clip in builtin_clips:
+        turn_deg, travel_m = _largest_turn_deg_and_travel_m(clip)
+        steps, failure, m = ended[clip.name]
+        assert m["push_count"] >= 1, clip.name
+        if turn_deg > 50.0 or travel_m > 0.6:
+            moving += 1
+            assert m["success"] == 0.0 and failure.reason in ("heading lost", "lost tracking"), (clip.name, failure)
+            if travel_m < 0.4:
+                assert failure.reason == "heading lost", clip.name
+        elif turn_deg < 40.0 and travel_m < 0.4:
+            still += 1
+            assert not failure and m["success"] == 1.0, (clip.name, failure)
+    assert moving >= 10 and still >= 10  # turns, walks and runs; arm motions, squats, kicks and standing
+
+
+def test_do_nothing_pd_controller_is_not_a_standing_robot(builtin_clips) -> None:
+    """test:home (PD at home) is dynamic: under the tracking suite's randomised resets it goes down, which is
+    why the rule's standing regression uses test:stand."""
+    suite = load_suite("tracking")
+    suite = replace(suite, episodes=replace(suite.episodes, seeds=1, clips=("stand_still",)))
+    (_, _, failure, m), = run_batch(suite, builtin_clips, load_eval_policy("test:home"),
+                                    plan_episodes(suite, builtin_clips, 0.02), seed=0)
+    assert m["success"] == 0.0 and failure.reason in ("fall", "heading lost", "lost tracking")
+
+
 def test_kinematic_playback_succeeds_on_every_clip_within_5_mm(builtin_clips, kinematic_tracking) -> None:
     """State set to the reference every step: every built-in clip succeeds with keypoint error < 5 mm."""
     assert set(kinematic_tracking) == {c.name for c in builtin_clips}
@@ -79,9 +124,9 @@ def test_tracking_suite_pushes_every_episode_of_two_seconds(kinematic_tracking) 
 
 
 def test_test_policy_names() -> None:
-    """test:home is test:stand under its older name; an unknown test policy lists the valid ones."""
+    """test:stand stands still kinematically, test:home holds home by PD; an unknown name lists the valid ones."""
     assert isinstance(load_eval_policy("test:home"), HomePolicy)
-    assert isinstance(load_eval_policy("test:stand"), HomePolicy)
+    assert isinstance(load_eval_policy("test:stand"), StillPolicy)
     assert isinstance(load_eval_policy("test:kinematic"), KinematicPolicy)
     with pytest.raises(LwbcError, match="test:stand.*test:kinematic"):
         load_eval_policy("test:sit")
