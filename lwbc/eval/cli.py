@@ -277,8 +277,10 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
         from lwbc.cli import print_json
 
         print_json(result)
-    else:
-        print(json.dumps(result, indent=2))
+    else:  # a person at a terminal: the headline table and where the rest is, not the whole JSON
+        from lwbc.eval.human import human_summary
+
+        print(human_summary(summary, result))
     return 0
 
 
