@@ -12,11 +12,10 @@ step. The adapters hide how each kind is driven:
 - ``.onnx`` exports behave exactly like their checkpoints;
 - test controllers need no checkpoint and are the metrics' own regression tests:
   ``test:reference`` (PD targets = the reference joint angles, a perfect-knowledge baseline),
-  ``test:stand`` (a robot that stands still: the simulator state is pinned to the reference's
-  start pose every control step, so it can neither fall nor move, and every failure it gets is
-  the rule noticing that it does not do what the clip does), ``test:home`` (PD targets held at
-  the home pose whatever happens: a real, dynamic do-nothing controller, which a push or a
-  randomised reset can knock over) and ``test:kinematic`` (no dynamics: the simulator state is
+  ``test:stand`` (PD targets held at the home pose, the pelvis held at its start pose as on a
+  gantry, so it can neither fall nor move: every failure it gets is the rule noticing that it
+  does not do what the clip does), ``test:home`` (the same PD targets on a free robot: a real,
+  dynamic do-nothing controller, which a push or a randomised reset can knock over) and ``test:kinematic`` (no dynamics: the simulator state is
   set to the reference's every control step, so every tracking error is the measurement's own).
 
 Loading checks the checkpoint's observation/action contract against this lwbc's, so a policy
@@ -136,29 +135,33 @@ class KinematicPolicy(ReferencePolicy):
         task.sim.teleport(np.arange(task.num_envs), qpos, qvel)
 
 
-class StillPolicy(EvalPolicy):
-    """``test:stand``: stand still at the reference's start pose, kinematically, for the whole episode.
+class StillPolicy(HomePolicy):
+    """``test:stand``: a robot on a stand -- PD targets held at the home pose, the pelvis held at the
+    reference's start pose (position and orientation, as on a gantry) for the whole episode.
 
-    Why kinematic: a do-nothing PD controller (``test:home``) falls under the tracking suite's
+    Why the stand: a free do-nothing PD controller (``test:home``) falls under the tracking suite's
     randomised resets and pushes, and a fall hides what the success rule must show -- that a robot
     which stays where it started fails every clip that turns or travels ("heading lost" or "lost
-    tracking") and passes one that stands. The pose is the reference state at the batch's start
-    (velocities zero), set with :meth:`BatchedSim.teleport` before and after every step.
+    tracking") and passes one that stands. The joints stay dynamic; only the free joint's pose is
+    set (velocity zero) with :meth:`BatchedSim.teleport` before and after every step.
     """
 
     def start(self, task: TrackingTask, commands: list[str]) -> None:
-        """Remember every world's start pose (the reference's state at the current time)."""
-        qpos, qvel = reference_state(task)
-        self._qpos, self._qvel = qpos.copy(), np.zeros_like(qvel)
+        """Remember every world's start pelvis pose (the reference's at the current time)."""
+        qpos, _ = reference_state(task)
+        self._root_qpos = qpos[:, :7].copy()
 
     def targets(self, task: TrackingTask) -> np.ndarray:
-        """Pin the state to the start pose, then hold its joint angles."""
+        """Hold the pelvis, then return the home joint angles."""
         self.after_step(task)
-        return self._qpos[:, 7:].copy()
+        return super().targets(task)
 
     def after_step(self, task: TrackingTask) -> None:
-        """Put every world back at its start pose."""
-        task.sim.teleport(np.arange(task.num_envs), self._qpos, self._qvel)
+        """Put every world's pelvis back at its start pose, at rest; the joints keep their state."""
+        sim = task.sim
+        qpos, qvel = sim.qpos.copy(), sim.qvel.copy()
+        qpos[:, :7], qvel[:, :6] = self._root_qpos, 0.0
+        sim.teleport(np.arange(task.num_envs), qpos, qvel)
 
 
 class TeacherEval(EvalPolicy):

@@ -124,9 +124,9 @@ def test_tracking_suite_pushes_every_episode_of_two_seconds(kinematic_tracking) 
 
 
 def test_test_policy_names() -> None:
-    """test:stand stands still kinematically, test:home holds home by PD; an unknown name lists the valid ones."""
-    assert isinstance(load_eval_policy("test:home"), HomePolicy)
-    assert isinstance(load_eval_policy("test:stand"), StillPolicy)
+    """test:stand is PD at home with the pelvis on a stand, test:home the same on a free robot; an unknown name lists the valid ones."""
+    assert type(load_eval_policy("test:home")) is HomePolicy
+    assert type(load_eval_policy("test:stand")) is StillPolicy
     assert isinstance(load_eval_policy("test:kinematic"), KinematicPolicy)
     with pytest.raises(LwbcError, match="test:stand.*test:kinematic"):
         load_eval_policy("test:sit")
