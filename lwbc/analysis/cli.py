@@ -77,8 +77,10 @@ def run_run(policy: str, plan: str, out: str | None = None, seed: int = 0, no_ra
     loaded = load_policy(checkpoint)
     print(f"running {len(parsed.commands)} command(s), {parsed.duration_s:.2f} s, with {loaded.kind} "
           f"{checkpoint} (seed {seed}, randomisation {'off' if no_randomization else 'on'})", file=sys.stderr)
+    from lwbc.eval.plan import PlanProgress
+
     result = run_plan(loaded, parsed, out_path, seed=seed, randomize=not no_randomization,
-                      text_rate_hz=text_rate_hz, checkpoint=checkpoint)
+                      text_rate_hz=text_rate_hz, checkpoint=checkpoint, progress=PlanProgress(parsed))
     summary = dict(result.summary, policy=str(checkpoint), plan=parsed.source)
     _report(summary, as_json)
     print(f"wrote {out_path}", file=sys.stderr)

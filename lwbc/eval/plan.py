@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 import re
 import sys
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
@@ -176,4 +178,38 @@ def read_plan(path: str, stdin: TextIO | None = None) -> Plan:
     return parse_plan(content, str(path))
 
 
-__all__ = ["PLAN_FORMAT", "Plan", "PlanCommand", "parse_plan", "parse_plan_line", "read_plan"]
+class PlanProgress:
+    """Progress of a plan being run, as lines on stderr (``lwbc run``), never more than one a second.
+
+    A line is printed when the run starts, when a new command becomes active (or, for commands
+    shorter than ``min_interval_s`` of wall time, at the next second with the command then active)
+    and every ``heartbeat_s`` of wall time during a long command; each names the simulated time,
+    the active command and the simulation speed.
+    """
+
+    def __init__(self, plan: Plan, stream: TextIO | None = None, min_interval_s: float = 1.0,
+                 heartbeat_s: float = 10.0, clock: Callable[[], float] = time.monotonic) -> None:
+        self.plan, self.stream, self.clock = plan, stream, clock
+        self.min_interval_s, self.heartbeat_s = min_interval_s, heartbeat_s
+        self._started = clock()
+        self._last_wall: float | None = None
+        self._last_command = -1
+
+    def update(self, time_s: float, command_index: int) -> None:
+        """Called every control step with the simulated time and the active command's index."""
+        now = self.clock()
+        since = None if self._last_wall is None else now - self._last_wall
+        due = since is None or since >= self.heartbeat_s or (command_index != self._last_command
+                                                             and since >= self.min_interval_s)
+        if not due:
+            return
+        command = self.plan.commands[command_index]
+        text = command.text if len(command.text) <= 60 else command.text[:57] + "..."
+        elapsed = now - self._started
+        speed = f", {time_s / elapsed:.2f} simulated s per s" if elapsed > 0 and time_s > 0 else ""
+        print(f"run {time_s:.1f}/{self.plan.duration_s:.1f} s: command {command_index + 1}/{len(self.plan.commands)} "
+              f"{text!r}{speed}", file=self.stream or sys.stderr, flush=True)
+        self._last_wall, self._last_command = now, command_index
+
+
+__all__ = ["PLAN_FORMAT", "Plan", "PlanCommand", "PlanProgress", "parse_plan", "parse_plan_line", "read_plan"]

@@ -35,7 +35,7 @@ from lwbc.errors import LwbcError
 from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, resolve_family
 from lwbc.eval.ghost import CommandGhost
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
-from lwbc.eval.plan import Plan
+from lwbc.eval.plan import Plan, PlanProgress
 from lwbc.eval.provenance import encoder_for
 from lwbc.policies.checkpoint import Policy
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
@@ -139,13 +139,15 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
              randomize: bool = True, encoder: TextEncoder | None = None,
              text_rate_hz: float = DEFAULT_TEXT_RATE_HZ, log_cfg: McapLogCfg | None = None,
              metadata: Mapping[str, str] | None = None, checkpoint: str | os.PathLike[str] | None = None,
-             suite: str = "plan", reference_clips: list | None = None, fidelity: bool = True) -> RolloutResult:
+             suite: str = "plan", reference_clips: list | None = None, fidelity: bool = True,
+             progress: PlanProgress | None = None) -> RolloutResult:
     """Run one world with a student ``policy`` through ``plan`` and record it to ``out_mcap``.
 
     ``encoder`` defaults to the one named in the policy's metadata. ``metadata`` replaces the
     default ``lwbc`` record (built from ``suite``, ``seed``, ``checkpoint`` and the policy).
     ``reference_clips`` are the clips command fidelity compares with (default: the built-in
     library, retargeted once and cached); ``fidelity=False`` leaves command fidelity out.
+    ``progress`` (``lwbc run``) is told the simulated time and active command every control step.
     """
     if policy.kind == "teacher":
         raise LwbcError("lwbc run drives a language-conditioned student (cvae or mlp); got a teacher policy, "
@@ -155,7 +157,7 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
     sim = BatchedSim(make_sim_cfg(1, seed=seed, threads=1, randomization=make_randomization_cfg(enabled=randomize)))
     try:
         result = _run(policy, plan, out_mcap, sim, seed, randomize, encoder, text_rate_hz, log_cfg, metadata,
-                      checkpoint, suite, fidelity, reference_clips)
+                      checkpoint, suite, fidelity, reference_clips, progress)
     finally:
         sim.close()
     return result
@@ -203,7 +205,8 @@ def plan_fidelity(families: list[dict[str, Any]], command_index: np.ndarray, qpo
 def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, sim: BatchedSim, seed: int,
          randomize: bool, encoder: TextEncoder, text_rate_hz: float, log_cfg: McapLogCfg | None,
          metadata: Mapping[str, str] | None, checkpoint: str | os.PathLike[str] | None,
-         suite: str, fidelity: bool, reference_clips: list | None) -> RolloutResult:
+         suite: str, fidelity: bool, reference_clips: list | None,
+         progress: PlanProgress | None = None) -> RolloutResult:
     dt = sim.dt_s
     stride = 1.0 / (text_rate_hz * dt)
     if not (text_rate_hz > 0 and stride >= 1 and abs(stride - round(stride)) < 1e-6):
@@ -241,6 +244,8 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
     try:
         for k in range(n_steps):
             ci = int(command_index[k])
+            if progress is not None:
+                progress.update(float(time_s[k]), ci)
             if k % stride == 0:
                 emb_index = ci
             qpos, qvel = sim.qpos[0].copy(), sim.qvel[0].copy()
