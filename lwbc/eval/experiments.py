@@ -9,11 +9,11 @@ per policy: its rows are appended to ``metrics.csv`` when it finishes, with ``ex
 planned (episode, metric) row is present (and whose artifact exists); any other is rerun whole,
 deterministically, and only its missing rows are written.
 
-The text-only experiments (generalisation, transitions, the interpolation endpoints) also write
+The text-only experiments (generalisation, training captions, transitions, the interpolation endpoints) also write
 command fidelity rows (``command_fidelity``, ``command_fidelity_pass``; generalisation adds
 ``fidelity_<check>`` per check of the command's family): :mod:`lwbc.eval.command_fidelity`.
 
-Experiments that follow text (generalisation, interpolation, latent, transitions) are skipped for
+Experiments that follow text (generalisation, commands, interpolation, latent, transitions) are skipped for
 teachers and test policies, the latent experiment also for MLP students (no latent); stability
 runs for every policy. ``[perturbations]`` applies to an experiment whose table sets
 ``perturbed = true`` (stability by default); the others run unperturbed. Experiment episodes are
@@ -29,13 +29,14 @@ from pathlib import Path
 
 import pandas as pd
 
+from lwbc.eval import commands as caption_commands
 from lwbc.eval import generalization, interpolation, latent, stability, transitions
 from lwbc.eval.drive import StudentAdapter, no_perturbations
 from lwbc.eval.policies import EvalPolicy, StudentEval
 from lwbc.eval.suite import EXPERIMENT_TABLES, SuiteCfg
 
 SEED_OFFSET: dict[str, int] = {"generalization": 1000, "interpolation": 2000, "latent": 3000,
-                               "transitions": 4000, "stability": 5000}
+                               "transitions": 4000, "stability": 5000, "commands": 6000}
 ARTIFACT: dict[str, str] = {"interpolation": "interpolation.npz", "latent": "latents.npz",
                             "transitions": "transitions.npz"}
 
@@ -44,6 +45,8 @@ def applies(experiment: str, policy: EvalPolicy) -> bool:
     """Whether ``experiment`` runs for ``policy``."""
     if experiment == "stability":
         return True
+    if experiment == "commands" and policy.source.startswith("test:"):
+        return True  # the test controllers act on the caption's clip: the experiment's own regression tests
     if not isinstance(policy, StudentEval):
         return False
     return experiment != "latent" or policy.kind == "cvae"
@@ -55,6 +58,8 @@ def planned_rows(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPoli
     cfg, where = getattr(suite, experiment), suite.source_path or suite.name
     if experiment == "generalization":
         return generalization.planned_metrics(cfg, [c.name for c in clips], commands)
+    if experiment == "commands":
+        return caption_commands.planned_metrics(cfg, clips, where)
     if experiment == "interpolation":
         return interpolation.planned_metrics(cfg, StudentAdapter(policy).can_blend_latent)
     if experiment == "latent":
@@ -75,6 +80,7 @@ def _runner(suite: SuiteCfg, experiment: str, clips: list, policy: EvalPolicy, a
     calls: dict[str, Callable[[], list[dict[str, object]]]] = {
         "generalization": lambda: generalization.run_generalization(cfg, clips, policy, seed, rand, where, threads,
                                                                     commands),
+        "commands": lambda: caption_commands.run_commands(cfg, clips, policy, seed, rand, where, threads),
         "interpolation": lambda: interpolation.run_interpolation(cfg, clips, policy, seed, rand, artifact_dir,
                                                                  threads),
         "latent": lambda: latent.run_latent(cfg, clips, policy, seed, rand, artifact_dir, where, threads),
@@ -118,7 +124,9 @@ def experiment_rows(suite: SuiteCfg, experiment: str, clips: list, policy: EvalP
 def experiment_csv(rows: list[dict[str, object]], policy_name: str, experiment: str,
                    have: set[tuple[str, str, str]], columns: tuple[str, ...]) -> str:
     """The ``metrics.csv`` lines of an experiment's rows not yet in ``have`` ('' when none), as appended."""
-    fresh = [dict(r, policy=policy_name, experiment=experiment) for r in rows
+    # an experiment row has no failure reason: written '' as a tracking success's is, so a resumed run,
+    # which rewrites the file from what it reads, gives the same bytes as an uninterrupted one
+    fresh = [{"failure_reason": "", **r, "policy": policy_name, "experiment": experiment} for r in rows
              if (policy_name, r["episode"], r["metric"]) not in have]
     if not fresh:
         return ""

@@ -33,6 +33,8 @@ whether to record MCAP files::
     # paper experiments (lwbc.eval.experiments): a table that is present runs after the episodes
     [generalization]        # unseen commands: [category, expected_clip, text(, family)] rows, length_s, seeds,
                             # perturbed
+    [commands]              # every training caption against its own clip: clips, captions_per_clip,
+                            # max_length_s, seeds, perturbed
     [interpolation]         # command_a, command_b, alphas, start_clip, length_s, seeds, perturbed, family_a, family_b
     [latent]                # commands ([category, text]), mirrors ([text, text]), start_clip, length_s,
                             # seeds, standing_s, neighbors, perturbed
@@ -146,6 +148,22 @@ class GeneralizationCfg:
 
 
 @dataclass(frozen=True)
+class CommandsCfg:
+    """``[commands]``: every training caption as a text-only command, scored against its own clip
+    (:mod:`lwbc.eval.commands`)."""
+
+    clips: tuple[str, ...] = ()
+    """Clips whose captions run; empty: every clip of the library that has a caption."""
+    captions_per_clip: int = 0
+    """Run each clip's first this many captions (0: all)."""
+    max_length_s: float = 10.0
+    """An episode lasts its clip's duration, at most this long."""
+    seeds: int = 1
+    perturbed: bool = False
+    """Apply the suite's ``[perturbations]`` (else none)."""
+
+
+@dataclass(frozen=True)
 class InterpolationCfg:
     """``[interpolation]``: blends between two commands in latent and in text-embedding space."""
 
@@ -223,6 +241,7 @@ class SuiteCfg:
     metrics: MetricsCfg = field(default_factory=MetricsCfg)
     recording: RecordingCfg = field(default_factory=RecordingCfg)
     generalization: GeneralizationCfg | None = None
+    commands: CommandsCfg | None = None
     interpolation: InterpolationCfg | None = None
     latent: LatentCfg | None = None
     transitions: TransitionsCfg | None = None
@@ -273,7 +292,7 @@ class SuiteCfg:
                 continue
             if getattr(section, "start_clip", ""):
                 refs.append((f"[{table}] start_clip", section.start_clip))
-            if table == "stability":
+            if table in ("stability", "commands"):
                 refs += [(f"[{table}] clips", c) for c in section.clips]
         return refs
 
@@ -300,7 +319,7 @@ class SuiteCfg:
             if section is None:
                 continue
             LIM.check_limit(f"{where}: [{table}] seeds", section.seeds, LIM.MAX_SEEDS)
-            for key in ("length_s", "hold_s", "window_s", "standing_s"):
+            for key in ("length_s", "hold_s", "window_s", "standing_s", "max_length_s"):
                 if hasattr(section, key):
                     LIM.check_limit(f"{where}: [{table}] {key}", getattr(section, key), LIM.MAX_EPISODE_S)
 
@@ -311,11 +330,14 @@ class SuiteCfg:
                 continue
             if section.seeds < 1:
                 raise LwbcError(f"{where}: [{table}] seeds must be >= 1, got {section.seeds}")
-            for key in ("length_s", "hold_s", "window_s", "standing_s"):
+            for key in ("length_s", "hold_s", "window_s", "standing_s", "max_length_s"):
                 value = getattr(section, key, 1.0)
                 if not (value > 0 and math.isfinite(value)):
                     raise LwbcError(f"{where}: [{table}] {key} must be > 0, got {value}")
         gen, lat, tra, interp = self.generalization, self.latent, self.transitions, self.interpolation
+        if self.commands is not None and self.commands.captions_per_clip < 0:
+            raise LwbcError(f"{where}: [commands] captions_per_clip must be >= 0 (0: all), "
+                            f"got {self.commands.captions_per_clip}")
         if gen is not None:
             for row in gen.commands:
                 if len(row) not in (3, 4):
@@ -343,10 +365,10 @@ class SuiteCfg:
                             f"lengths {[len(s) for s in tra.sequences]}, got {[len(f) for f in tra.families]})")
 
 
-EXPERIMENT_TABLES: tuple[str, ...] = ("generalization", "interpolation", "latent", "transitions", "stability")
+EXPERIMENT_TABLES: tuple[str, ...] = ("generalization", "commands", "interpolation", "latent", "transitions", "stability")
 """Suite tables of the paper experiments, in the order they run."""
 _TABLES: dict[str, type] = {"episodes": EpisodesCfg, "perturbations": PerturbationsCfg, "metrics": MetricsCfg,
-                            "recording": RecordingCfg, "generalization": GeneralizationCfg,
+                            "recording": RecordingCfg, "generalization": GeneralizationCfg, "commands": CommandsCfg,
                             "interpolation": InterpolationCfg, "latent": LatentCfg, "transitions": TransitionsCfg,
                             "stability": StabilityCfg}
 _TOP_KEYS: tuple[str, ...] = ("format_version", "name", "description", *_TABLES)
@@ -481,7 +503,7 @@ def load_suite(suite: str) -> SuiteCfg:
 
 __all__ = [
     "SUITE_FORMAT_VERSION", "SHIPPED_SUITES_DIR", "METRIC_NAMES", "REFERENCE_METRICS", "SOURCES",
-    "EpisodesCfg", "PerturbationsCfg", "MetricsCfg", "RecordingCfg", "GeneralizationCfg", "InterpolationCfg",
+    "EpisodesCfg", "PerturbationsCfg", "MetricsCfg", "RecordingCfg", "GeneralizationCfg", "CommandsCfg", "InterpolationCfg",
     "LatentCfg", "TransitionsCfg", "StabilityCfg", "GENERALIZATION_CATEGORIES", "EXPERIMENT_TABLES", "SuiteCfg",
     "parse_suite", "load_suite", "resolve_suite_path", "shipped_suite_names",
 ]
