@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from lwbc.errors import LwbcError
+from lwbc.outputs import atomic_output
 
 RAY_REQUIREMENT = "ray==2.61.0"
 INSTALL_HINT = (f'--ray needs Ray, which is not installed: pip install -e ".[distributed]" '
@@ -327,8 +328,8 @@ class RayExecutor:
                 text = "".join(parts)
                 bar.update(len(parts))
             for file_name, data in result["files"].items():
-                folder.mkdir(parents=True, exist_ok=True)
-                (folder / file_name).write_bytes(data)
+                with atomic_output(folder / file_name) as tmp:  # a Ctrl-C here leaves no half-written file
+                    tmp.write_bytes(data)
             if text:
                 append_csv(csv_path, text)
             texts[unit] = text

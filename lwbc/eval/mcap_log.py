@@ -39,6 +39,12 @@ step), any extra records the caller passes (a plan, a suite entry) and, when the
 normally, ``summary``. The head records are written first so a file cut short still says
 what made it. Chunks are compressed (zstd, else lz4, else none) and flushed every
 ``flush_every_s`` of simulated time, which bounds what a killed run loses.
+
+Writes are atomic: the rollout goes to a hidden temporary file beside the target
+(``.NAME.PID.XXXXXXXX.tmp``) that replaces the target when :meth:`RolloutWriter.close` finishes
+it; a rollout that fails or is interrupted (:meth:`RolloutWriter.abort`) removes it, so the path
+holds either a complete recording or what it held before. (A process killed outright leaves the
+temporary file, readable up to its last flush.)
 """
 
 from __future__ import annotations
@@ -58,6 +64,7 @@ import lwbc
 from lwbc.errors import LwbcError, choices_message
 from lwbc.eval import foxglove as fx
 from lwbc.eval.provenance import file_sha256, package_versions
+from lwbc.outputs import atomic_output
 from lwbc.robot.joints import KEYPOINT_NAMES
 
 ROLLOUT_FORMAT_VERSION = 2
@@ -218,8 +225,10 @@ class LinkPoses:
 class RolloutWriter:
     """Write one world's rollout to an MCAP file, one :meth:`log_step` per control step.
 
-    Use as a context manager, or call :meth:`close`; :meth:`close` with a summary adds the
-    ``summary`` metadata record and the MCAP summary section (index, statistics).
+    Use as a context manager (an exception inside aborts), or call :meth:`close`; :meth:`close`
+    with a summary adds the ``summary`` metadata record and the MCAP summary section (index,
+    statistics). Until then the file is written under :attr:`temporary_path` (see the module
+    docstring); :meth:`abort` removes it.
     """
 
     def __init__(self, path: str | os.PathLike[str], model: mujoco.MjModel, metadata: Mapping[str, str],
@@ -233,11 +242,29 @@ class RolloutWriter:
             raise LwbcError("rollout metadata needs 'format_version' (build it with make_rollout_metadata)")
         self.joint_names = list(joint_names)
         self.links = LinkPoses(model)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._closed = True  # until the file is open: close() and abort() then do nothing
+        # written to a temporary file beside the target, which replaces it only when the rollout
+        # ends normally (close); a failed or interrupted one is removed (abort)
+        self._atomic = atomic_output(self.path)
         try:
-            self._stream: IO[bytes] = open(self.path, "wb")
+            self.temporary_path = self._atomic.__enter__()
         except OSError as err:
             raise LwbcError(f"{self.path}: cannot write the rollout file ({err.strerror})") from err
+        try:
+            self._stream: IO[bytes] = open(self.temporary_path, "wb")
+        except OSError as err:
+            self._atomic.__exit__(type(err), err, err.__traceback__)  # removes the temporary file
+            raise LwbcError(f"{self.path}: cannot write the rollout file ({err.strerror})") from err
+        self._closed = False
+        try:
+            self._start(model, metadata, control_dt_s, extra_records)
+        except BaseException as err:
+            self.abort(err)
+            raise
+
+    def _start(self, model: mujoco.MjModel, metadata: Mapping[str, str], control_dt_s: float,
+               extra_records: Mapping[str, Mapping[str, Any]] | None) -> None:
+        """The MCAP header, the head metadata records and the robot geometry (flushed at once)."""
         compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                        "none": CompressionType.NONE}[self.cfg.compression]
         self._writer = Writer(self._stream, chunk_size=self.cfg.chunk_size_bytes, compression=compression)
@@ -246,7 +273,6 @@ class RolloutWriter:
         self._channel_ids: dict[str, int] = {}
         self._sequence = 0
         self._last_flush_s = 0.0
-        self._closed = False
         self._writer.add_metadata("lwbc", {str(k): str(v) for k, v in metadata.items()})
         body_names = self.links.body_names
         robot = {"num_dof": str(len(self.joint_names)), "nq": str(model.nq), "control_dt_s": repr(float(control_dt_s)),
@@ -386,23 +412,44 @@ class RolloutWriter:
                 for parent, c, t, q in zip(parents, self.links.child_ids, trans.tolist(), rot.tolist())]
 
     def close(self, summary: Mapping[str, Any] | None = None) -> Path:
-        """Finish the file (with a ``summary`` metadata record when given); returns its path."""
+        """Finish the file (with a ``summary`` metadata record when given) and move it to its path,
+        replacing what was there; returns the path. When finishing fails the file is removed."""
         if not self._closed:
             self._closed = True
-            if summary is not None:
-                self.add_record("summary", summary)
-                if self._last_command is not None:
-                    reason = summary.get("failure_reason") or ""
-                    self.log_event(self._last_time_s, f"episode end{': ' + str(reason) if reason else ''}")
-            self._writer.finish()
-            self._stream.close()
+            try:
+                if summary is not None:
+                    self.add_record("summary", summary)
+                    if self._last_command is not None:
+                        reason = summary.get("failure_reason") or ""
+                        self.log_event(self._last_time_s, f"episode end{': ' + str(reason) if reason else ''}")
+                self._writer.finish()
+                self._stream.close()
+            except BaseException as err:
+                self._stream.close()
+                self._atomic.__exit__(type(err), err, err.__traceback__)
+                raise
+            try:
+                self._atomic.__exit__(None, None, None)
+            except OSError as err:
+                raise LwbcError(f"{self.path}: cannot write the rollout file ({err.strerror})") from err
         return self.path
+
+    def abort(self, error: BaseException | None = None) -> None:
+        """Stop recording and remove the unfinished file: the path keeps what it held before."""
+        if not self._closed:
+            self._closed = True
+            self._stream.close()
+            error = error or RuntimeError("rollout aborted")
+            self._atomic.__exit__(type(error), error, error.__traceback__)
 
     def __enter__(self) -> RolloutWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:
+        if exc is None:
+            self.close()
+        else:
+            self.abort(exc)
 
 
 __all__ = ["ROLLOUT_FORMAT_VERSION", "COMPRESSIONS", "SCHEMAS", "TOPICS", "WORLD_FRAME", "McapLogCfg",

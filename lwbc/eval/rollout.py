@@ -276,9 +276,9 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
         summary["seed"] = int(seed)
         summary["randomization"] = bool(randomize)
         summary["out_mcap"] = None if writer is None else str(writer.path)
-    except BaseException:
+    except BaseException as error:  # a failed or interrupted run leaves no recording (nor a temporary file)
         if writer is not None:
-            writer.close()
+            writer.abort(error)
         raise
     if writer is not None:
         writer.close(summary={k: v for k, v in summary.items() if k != "out_mcap"})

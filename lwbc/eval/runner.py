@@ -228,10 +228,11 @@ class EpisodeRecorder:
             self.writers[world] = None
 
     def close(self) -> None:
-        """Close every file still open (a valid MCAP file without a summary record)."""
+        """Remove every file still open: its episode did not finish (an error or Ctrl-C stopped the
+        batch), so it has no row in metrics.csv and ``--resume`` runs and records it again."""
         for writer in self.writers:
             if writer is not None:
-                writer.close()
+                writer.abort()
         self.writers = [None] * len(self.writers)
 
 

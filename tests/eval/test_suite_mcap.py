@@ -1,4 +1,4 @@
-"""MCAP recording of suite episodes: one readable file per episode, also when a run stops early."""
+"""MCAP recording of suite episodes: one readable file per finished episode, also when a run stops early."""
 
 import json
 from dataclasses import replace
@@ -69,17 +69,23 @@ def test_recorded_reference_keypoints_start_at_the_clip(tmp_path, eval_clips) ->
     np.testing.assert_allclose(rollout.qpos[0, :3], clip.root_pos_w[0], atol=0.05)
 
 
-def test_interrupted_batch_leaves_valid_partial_files(tmp_path, eval_clips) -> None:
-    """Stopping mid-episode (Ctrl-C) closes every open file: replay reads the steps done so far."""
+def test_interrupted_batch_keeps_finished_files_and_removes_unfinished_ones(tmp_path, eval_clips) -> None:
+    """Stopping mid-episode (Ctrl-C): the finished episode's file is complete; the unfinished one
+    (no row in metrics.csv, so --resume records it again) leaves neither a file nor a temporary file."""
     suite = parse_suite(RECORDED.format(length_s=1.0), "rec.toml")
     first, second = plan_episodes(suite, eval_clips, 0.02)[:2]
     batch = [replace(first, steps=5), second]
+    cut_path = episode_mcap_path(tmp_path, second, "clips")
+    cut_path.write_bytes(b"\x89MCAP0\r\n an earlier recording")
     running = run_batch(suite, eval_clips, load_eval_policy("test:home"), batch, 0, mcap_dir=tmp_path)
     assert next(running)[0] == batch[0]  # the short episode ended; the other is mid-way
+    assert len(list(tmp_path.glob(".*.tmp"))) == 1  # the unfinished episode is written aside
     running.close()  # what a Ctrl-C while the row is written does to the batch
-    done, cut = (read_rollout(episode_mcap_path(tmp_path, e, "clips")) for e in batch)
+    done = read_rollout(episode_mcap_path(tmp_path, first, "clips"))
     assert done.complete and len(done.time_s) == 5 and "summary" in done.records
-    assert cut.complete and cut.warning is None and len(cut.time_s) == 5 and "summary" not in cut.records
+    assert cut_path.read_bytes() == b"\x89MCAP0\r\n an earlier recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([cut_path.name, episode_mcap_path(
+        tmp_path, first, "clips").name])
 
 
 def test_command_episodes_get_distinct_file_names(eval_clips, tmp_path) -> None:
