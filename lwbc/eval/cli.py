@@ -27,7 +27,7 @@ from typing import Any
 
 import pandas as pd
 
-from lwbc.errors import LwbcError
+from lwbc.errors import LwbcError, choices_message
 from lwbc.eval.policies import EvalPolicy, load_eval_policy
 from lwbc.eval.provenance import package_versions
 from lwbc.eval.stats import BOOTSTRAP_SEED, CONFIDENCE, NUM_RESAMPLES, bootstrap_mean_ci, paired_difference
@@ -165,6 +165,21 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def check_policy_spec(spec: str) -> None:
+    """The cheap part of :func:`load_eval_policy`: a test policy's name, an export's or checkpoint's file."""
+    from lwbc.eval.policies import TEST_POLICIES
+    from lwbc.policies.checkpoint import resolve_checkpoint
+
+    if spec.startswith("test:"):
+        if spec not in TEST_POLICIES:
+            raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))
+    elif spec.endswith(".onnx"):
+        if not Path(spec).is_file():
+            raise LwbcError(f"{spec}: ONNX file not found")
+    else:
+        resolve_checkpoint(spec)
+
+
 def robot_identity(mjcf: str | None) -> dict[str, Any]:
     """The robot model a run evaluates on: the built-in G1, or an external MJCF (loaded and checked
     now, so a joint mismatch fails before any episode) named by path, model name and SHA-256."""
@@ -205,10 +220,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
         raise LwbcError("give at least one --policy (a checkpoint, an .onnx export, or test:reference / test:stand / "
                         "test:kinematic)")
     robot = robot_identity(mjcf)
-    loaded = [load_eval_policy(spec) for spec in policies]
-    _unique_names(loaded)
-    for policy in loaded:
-        policy.robot_mjcf = robot["mjcf"] or ""
+    for spec in policies:  # a typo in a path is named at once; the (slow) loading comes after every check
+        check_policy_spec(spec)
     command_list = read_commands_file(commands) if commands else None
     command_table = None
     if commands and cfg.generalization is not None:
@@ -227,17 +240,26 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
             check_address(ray)
     out_dir = check_output_dir(Path(out) if out else Path("eval") / cfg.name, "--out",
                                inputs=[suite, commands, *policies, *motions.split(",")])
+    if (out_dir / "metrics.csv").exists() and not resume:
+        raise LwbcError(f"{out_dir} already holds results; pass --resume to finish them or choose another --out")
     clips, motions_id = resolve_motions(motions)
+    num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, episode_commands))
+    if cfg.generalization is not None:  # its expected clips, before any policy loads or episode runs
+        from lwbc.eval.generalization import check_command_table
+
+        check_command_table(command_table or cfg.generalization.commands, [c.name for c in clips],
+                            commands if command_table else cfg.source_path or cfg.name)
+    loaded = [load_eval_policy(spec) for spec in policies]  # a student loads its text encoder: seconds
+    _unique_names(loaded)
+    for policy in loaded:
+        policy.robot_mjcf = robot["mjcf"] or ""
     identity = _run_identity(cfg, loaded, motions_id, command_list)
     if robot["mjcf"]:
         identity["robot_sha256"] = robot["sha256"]  # a resume must stay on the same model
     run_file = out_dir / "run.json"
-    if (out_dir / "metrics.csv").exists() and not resume:
-        raise LwbcError(f"{out_dir} already holds results; pass --resume to finish them or choose another --out")
     if resume and run_file.is_file() and json.loads(run_file.read_text()) != identity:
         raise LwbcError(f"{out_dir} holds a different run (suite, policies, motions or commands differ); "
                         "--resume needs the same arguments, or choose another --out")
-    num_episodes = len(plan_episodes(cfg, clips, 1.0 / make_g1_cfg().control_hz, episode_commands))
     executor = None
     if ray is not None:  # joined (and every node checked) before anything is written
         from lwbc.eval.distributed import RayExecutor
@@ -284,5 +306,6 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     return 0
 
 
-__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "robot_identity",
+__all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "check_policy_spec",
+           "robot_identity",
            "run_eval"]

@@ -76,6 +76,41 @@ def parse_command_table(text: str, source: str) -> tuple[tuple[str, str, str], .
     return tuple(rows)
 
 
+SHOWN_CLIPS = 40
+"""Library clips an unknown-clip error lists (a large BVH library lists the first ones and its size)."""
+
+
+def valid_clips_text(names: list[str]) -> str:
+    """``valid clips: a, b, ...`` for an error line (at most :data:`SHOWN_CLIPS`, then the count)."""
+    shown = ", ".join(names[:SHOWN_CLIPS])
+    more = f", ... ({len(names)} in all; lwbc motion info LIB lists them)" if len(names) > SHOWN_CLIPS else ""
+    return f"valid clips: {shown}{more}"
+
+
+def check_command_table(table: tuple[tuple[str, ...], ...], names: list[str], where: str) -> None:
+    """Every row's expected clip is in the library and its family is known: one error naming every
+    unknown clip (with its command and the nearest valid name) and the valid clips, before any episode."""
+    import difflib
+
+    if not table:
+        raise LwbcError(f"{where}: [generalization] needs commands (in the suite or --commands FILE)")
+    unknown = []
+    for row in table:
+        clip, text = row[1], row[2]
+        if clip not in names and clip not in [u[0] for u in unknown]:
+            near = difflib.get_close_matches(clip, names, n=1)
+            unknown.append((clip, f"{clip!r} (command {text!r}" + (f"; did you mean {near[0]!r}?)" if near else ")")))
+    if unknown:
+        what, verb = ("expected clip", "is") if len(unknown) == 1 else ("expected clips", "are")
+        raise LwbcError(f"{where}: [generalization] {what} {', '.join(u[1] for u in unknown)} {verb} not in the "
+                        f"motion library; {valid_clips_text(names)}")
+    for row in table:
+        try:
+            family_spec(command_family(row), names)
+        except LwbcError as err:
+            raise LwbcError(f"{where}: [generalization] command {row[2]!r}: {err}") from err
+
+
 def motion_descriptor(joint_pos: np.ndarray, root_pos_w: np.ndarray, root_quat_wxyz: np.ndarray,
                       dt_s: float) -> np.ndarray:
     """Phase-free description of a motion (T frames): see the module docstring."""
@@ -132,15 +167,7 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
     if not table:
         raise LwbcError(f"{where}: [generalization] needs commands (in the suite or --commands FILE)")
     names = [c.name for c in clips]
-    for row in table:
-        clip, text = row[1], row[2]
-        if clip not in names:
-            raise LwbcError(f"{where}: expected clip {clip!r} of command {text!r} is not in the motion library; "
-                            f"clips: {', '.join(names[:30])}")
-        try:
-            family_spec(command_family(row), names)
-        except LwbcError as err:
-            raise LwbcError(f"{where}: [generalization] command {text!r}: {err}") from err
+    check_command_table(table, names, where)  # lwbc eval checks it before any episode too
     adapter = StudentAdapter(policy)
     plan = [(s, row[0], names.index(row[1]), row[2], command_family(row)) for s in range(cfg.seeds) for row in table]
     task = make_free_task(clips, np.array([p[2] for p in plan]), seed, randomization, threads, policy=policy)
@@ -166,6 +193,6 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
     return rows
 
 
-__all__ = ["METRICS", "TABLE_FORMAT", "command_family", "episode_metrics", "parse_command_table", "motion_descriptor",
+__all__ = ["METRICS", "TABLE_FORMAT", "SHOWN_CLIPS", "valid_clips_text", "check_command_table", "command_family", "episode_metrics", "parse_command_table", "motion_descriptor",
            "clip_descriptors", "retrieve", "root_relative_quality", "episode_ids",
            "planned_metrics", "run_generalization"]
