@@ -293,6 +293,11 @@ def paper_tables_section(result: ResultFolder) -> list[str]:
                                "motion quality (%)", scale=100.0)
         lines += [markdown_table(table), "", "Ours: mean [95 % bootstrap CI] over episodes.", "",
                   f"![unseen commands]({png.name})", ""]
+        from lwbc.analysis.unseen import NOTE, unseen_behaviour_table
+
+        behaviour = unseen_behaviour_table(result.rows)
+        if behaviour is not None:
+            lines += ["### What the robot did on unseen commands", "", markdown_table(behaviour), "", NOTE, ""]
     frame, notes = ablation_table(result)
     lines += ["## Ablation", "", markdown_table(frame), ""] + [f"- {n}" for n in notes] + [""]
     return lines

@@ -15,6 +15,11 @@ a person would expect. Each (command, seed) episode starts at that clip's first 
   mean yaw rate (rad/s), pelvis height spread (m), and the mean and standard deviation of every
   joint angle (rad); clips are described over their first ``length_s`` seconds;
 - ``success``: no fall;
+- ``text_family_match``: 1 when the training caption nearest to the command in the student's own
+  text-embedding space (cosine similarity, every caption of the library) belongs to a clip of the
+  command's family -- whether the encoder places the command where the right behaviour was taught.
+  Text robustness is then the command fidelity of the commands it places right: a paraphrase that
+  lands nearest the right family must produce that family's behaviour;
 - ``command_fidelity``, ``command_fidelity_pass`` and ``fidelity_<check>``: what the robot did over the
   episode against the command family's reference clips (:mod:`lwbc.eval.fidelity`); the family is
   the row's fourth column, or the family of the expected clip.
@@ -39,7 +44,7 @@ from lwbc.eval.fidelity import family_of_clip, family_spec
 from lwbc.eval.suite import GENERALIZATION_CATEGORIES, GeneralizationCfg
 from lwbc.sim.randomization import RandomizationCfg
 
-METRICS: tuple[str, ...] = ("motion_quality", "retrieval_accuracy", "success")
+METRICS: tuple[str, ...] = ("motion_quality", "retrieval_accuracy", "success", "text_family_match")
 """Metrics of every episode; the command fidelity metrics follow the family (:func:`episode_metrics`)."""
 TABLE_FORMAT = "'category, expected_clip, text' (category: similar, moderate or different)"
 
@@ -111,6 +116,16 @@ def check_command_table(table: tuple[tuple[str, ...], ...], names: list[str], wh
             raise LwbcError(f"{where}: [generalization] command {row[2]!r}: {err}") from err
 
 
+def nearest_caption_families(command_emb: np.ndarray, caption_emb: np.ndarray,
+                             caption_clips: list[str]) -> list[str]:
+    """The family of the clip whose caption is nearest (cosine) to each command embedding (K, D)."""
+    a = np.asarray(command_emb, np.float64)
+    b = np.asarray(caption_emb, np.float64)
+    a = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+    return [family_of_clip(caption_clips[j]) for j in np.argmax(a @ b.T, axis=1)]
+
+
 def motion_descriptor(joint_pos: np.ndarray, root_pos_w: np.ndarray, root_quat_wxyz: np.ndarray,
                       dt_s: float) -> np.ndarray:
     """Phase-free description of a motion (T frames): see the module docstring."""
@@ -177,6 +192,9 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
         trace = rollout(task, adapter.text_controller(lambda t: emb), steps)
     finally:
         task.close()
+    captions = [(cap, c.name) for c in clips for cap in c.captions]
+    placed = (nearest_caption_families(emb, adapter.encode([cap for cap, _ in captions]), [n for _, n in captions])
+              if captions else [""] * len(plan))
     library = clip_descriptors(clips, steps, trace.dt_s)
     references = ReferenceSignatures(clips)
     survived = first_fall_steps(trace.fallen)
@@ -186,13 +204,14 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
         fell = bool(trace.fallen[w].any())
         values = {"motion_quality": root_relative_quality(trace, w),
                   "retrieval_accuracy": float(retrieve(desc, library) == clip_index),
-                  "success": M.compute_success(fell)}
+                  "success": M.compute_success(fell),
+                  "text_family_match": float(placed[w] == family) if captions else float("nan")}
         values.update(trace_fidelity(trace, w, family, references))
         rows += experiment_rows(f"gen:{text}#s{s}", text, names[clip_index], str(clips[clip_index].difficulty), s,
                                text, int(survived[w]), fell, category, values)
     return rows
 
 
-__all__ = ["METRICS", "TABLE_FORMAT", "SHOWN_CLIPS", "valid_clips_text", "check_command_table", "command_family", "episode_metrics", "parse_command_table", "motion_descriptor",
+__all__ = ["METRICS", "TABLE_FORMAT", "SHOWN_CLIPS", "valid_clips_text", "check_command_table", "command_family", "episode_metrics", "nearest_caption_families", "parse_command_table", "motion_descriptor",
            "clip_descriptors", "retrieve", "root_relative_quality", "episode_ids",
            "planned_metrics", "run_generalization"]

@@ -81,7 +81,7 @@ def test_every_experiment_writes_rows_with_experiment_and_category(paper_run) ->
     from lwbc.eval.fidelity import ALL_CHECKS
 
     fidelity = {"command_fidelity", "command_fidelity_pass"} | {f"fidelity_{c}" for c in ALL_CHECKS}
-    assert set(gen["metric"]) == {"motion_quality", "retrieval_accuracy", "success"} | fidelity
+    assert set(gen["metric"]) == {"motion_quality", "retrieval_accuracy", "success", "text_family_match"} | fidelity
     assert set(rows[rows["experiment"] == "interpolation"]["category"]) == {"latent", "text"}
 
 
