@@ -44,10 +44,16 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
              motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0,
              finish: Any = None, mjcf: str | None = None, ray: str | None = None,
              ray_workers: int | None = None) -> int:
-    """Run the suite (:func:`lwbc.eval.evaluate.evaluate_suite`) and print its result; exit status 0."""
-    from lwbc.cli.output import emit
+    """Run the suite (:func:`lwbc.eval.evaluate.evaluate_suite`) and print its result: one JSON object
+    with ``as_json``, else, for a person at a terminal, the headline table and where the rest is."""
+    from lwbc.cli.output import print_json
     from lwbc.eval.evaluate import evaluate_suite
+    from lwbc.eval.human import human_summary
 
-    result = evaluate_suite(suite, policies, out=out, commands=commands, motions=motions, resume=resume,
-                            threads=threads, finish=finish, mjcf=mjcf, ray=ray, ray_workers=ray_workers)
-    return emit(result, as_json)
+    result, summary = evaluate_suite(suite, policies, out=out, commands=commands, motions=motions, resume=resume,
+                                     threads=threads, finish=finish, mjcf=mjcf, ray=ray, ray_workers=ray_workers)
+    if as_json:
+        print_json(result)
+    else:
+        print(human_summary(summary, result))
+    return 0

@@ -12,8 +12,10 @@ step. The adapters hide how each kind is driven:
 - ``.onnx`` exports behave exactly like their checkpoints;
 - test controllers need no checkpoint and are the metrics' own regression tests:
   ``test:reference`` (PD targets = the reference joint angles, a perfect-knowledge baseline),
-  ``test:stand`` (PD targets held at the home pose whatever happens; ``test:home`` is the same
-  controller under its older name) and ``test:kinematic`` (no dynamics: the simulator state is
+  ``test:stand`` (PD targets held at the home pose, the pelvis held at its start pose as on a
+  gantry, so it can neither fall nor move: every failure it gets is the rule noticing that it
+  does not do what the clip does), ``test:home`` (the same PD targets on a free robot: a real,
+  dynamic do-nothing controller, which a push or a randomised reset can knock over) and ``test:kinematic`` (no dynamics: the simulator state is
   set to the reference's every control step, so every tracking error is the measurement's own).
 
 Loading checks the checkpoint's observation/action contract against this lwbc's, so a policy
@@ -96,7 +98,7 @@ class ReferencePolicy(EvalPolicy):
 
 
 class HomePolicy(EvalPolicy):
-    """``test:stand``: hold the home pose whatever happens (a policy that ignores every input)."""
+    """``test:home``: hold the home pose by PD whatever happens (a policy that ignores every input)."""
 
     def targets(self, task: TrackingTask) -> np.ndarray:
         """The home joint angles for every world."""
@@ -131,6 +133,35 @@ class KinematicPolicy(ReferencePolicy):
         """Put every world at its reference state of the task's current time."""
         qpos, qvel = reference_state(task)
         task.sim.teleport(np.arange(task.num_envs), qpos, qvel)
+
+
+class StillPolicy(HomePolicy):
+    """``test:stand``: a robot on a stand -- PD targets held at the home pose, the pelvis held at the
+    reference's start pose (position and orientation, as on a gantry) for the whole episode.
+
+    Why the stand: a free do-nothing PD controller (``test:home``) falls under the tracking suite's
+    randomised resets and pushes, and a fall hides what the success rule must show -- that a robot
+    which stays where it started fails every clip that turns or travels ("heading lost" or "lost
+    tracking") and passes one that stands. The joints stay dynamic; only the free joint's pose is
+    set (velocity zero) with :meth:`BatchedSim.teleport` before and after every step.
+    """
+
+    def start(self, task: TrackingTask, commands: list[str]) -> None:
+        """Remember every world's start pelvis pose (the reference's at the current time)."""
+        qpos, _ = reference_state(task)
+        self._root_qpos = qpos[:, :7].copy()
+
+    def targets(self, task: TrackingTask) -> np.ndarray:
+        """Hold the pelvis, then return the home joint angles."""
+        self.after_step(task)
+        return super().targets(task)
+
+    def after_step(self, task: TrackingTask) -> None:
+        """Put every world's pelvis back at its start pose, at rest; the joints keep their state."""
+        sim = task.sim
+        qpos, qvel = sim.qpos.copy(), sim.qvel.copy()
+        qpos[:, :7], qvel[:, :6] = self._root_qpos, 0.0
+        sim.teleport(np.arange(task.num_envs), qpos, qvel)
 
 
 class TeacherEval(EvalPolicy):
@@ -222,7 +253,7 @@ def load_eval_policy(spec: str) -> EvalPolicy:
     from lwbc.policies.loading import load_policy
 
     if spec.startswith("test:"):
-        classes = {"test:reference": ReferencePolicy, "test:stand": HomePolicy, "test:home": HomePolicy,
+        classes = {"test:reference": ReferencePolicy, "test:stand": StillPolicy, "test:home": HomePolicy,
                    "test:kinematic": KinematicPolicy}
         if spec not in classes:
             raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))

@@ -36,7 +36,7 @@ from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, 
 from lwbc.eval.drive import FALL_HEIGHT_M, MAX_TILT_GRAVITY_Z, count_falls, fall_onsets, is_fallen
 from lwbc.eval.ghost import CommandGhost
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
-from lwbc.eval.plan import Plan
+from lwbc.eval.plan import Plan, PlanProgress
 from lwbc.eval.provenance import encoder_for
 from lwbc.policies.checkpoint import Policy
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
@@ -115,13 +115,15 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
              randomize: bool = True, encoder: TextEncoder | None = None,
              text_rate_hz: float = DEFAULT_TEXT_RATE_HZ, log_cfg: McapLogCfg | None = None,
              metadata: Mapping[str, str] | None = None, checkpoint: str | os.PathLike[str] | None = None,
-             suite: str = "plan", reference_clips: list | None = None, fidelity: bool = True) -> RolloutResult:
+             suite: str = "plan", reference_clips: list | None = None, fidelity: bool = True,
+             progress: PlanProgress | None = None) -> RolloutResult:
     """Run one world with a student ``policy`` through ``plan`` and record it to ``out_mcap``.
 
     ``encoder`` defaults to the one named in the policy's metadata. ``metadata`` replaces the
     default ``lwbc`` record (built from ``suite``, ``seed``, ``checkpoint`` and the policy).
     ``reference_clips`` are the clips command fidelity compares with (default: the built-in
     library, retargeted once and cached); ``fidelity=False`` leaves command fidelity out.
+    ``progress`` (``lwbc run``) is told the simulated time and active command every control step.
     """
     if policy.kind == "teacher":
         raise LwbcError("lwbc run drives a language-conditioned student (cvae or mlp); got a teacher policy, "
@@ -131,7 +133,7 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
     sim = BatchedSim(make_sim_cfg(1, seed=seed, threads=1, randomization=make_randomization_cfg(enabled=randomize)))
     try:
         result = _run(policy, plan, out_mcap, sim, seed, randomize, encoder, text_rate_hz, log_cfg, metadata,
-                      checkpoint, suite, fidelity, reference_clips)
+                      checkpoint, suite, fidelity, reference_clips, progress)
     finally:
         sim.close()
     return result
@@ -179,7 +181,8 @@ def plan_fidelity(families: list[dict[str, Any]], command_index: np.ndarray, qpo
 def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, sim: BatchedSim, seed: int,
          randomize: bool, encoder: TextEncoder, text_rate_hz: float, log_cfg: McapLogCfg | None,
          metadata: Mapping[str, str] | None, checkpoint: str | os.PathLike[str] | None,
-         suite: str, fidelity: bool, reference_clips: list | None) -> RolloutResult:
+         suite: str, fidelity: bool, reference_clips: list | None,
+         progress: PlanProgress | None = None) -> RolloutResult:
     dt = sim.dt_s
     stride = 1.0 / (text_rate_hz * dt)
     if not (text_rate_hz > 0 and stride >= 1 and abs(stride - round(stride)) < 1e-6):
@@ -217,6 +220,8 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
     try:
         for k in range(n_steps):
             ci = int(command_index[k])
+            if progress is not None:
+                progress.update(float(time_s[k]), ci)
             if k % stride == 0:
                 emb_index = ci
             qpos, qvel = sim.qpos[0].copy(), sim.qvel[0].copy()
@@ -247,9 +252,9 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
         summary["seed"] = int(seed)
         summary["randomization"] = bool(randomize)
         summary["out_mcap"] = None if writer is None else str(writer.path)
-    except BaseException:
+    except BaseException as error:  # a failed or interrupted run leaves no recording (nor a temporary file)
         if writer is not None:
-            writer.close()
+            writer.abort(error)
         raise
     if writer is not None:
         writer.close(summary={k: v for k, v in summary.items() if k != "out_mcap"})
