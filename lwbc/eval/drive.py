@@ -24,7 +24,7 @@ import numpy as np
 from lwbc.errors import LwbcError
 from lwbc.eval.policies import EvalPolicy, StudentEval
 from lwbc.sim.randomization import RandomizationCfg
-from lwbc.train.task import TaskCfg, TrackingTask
+from lwbc.tasks.tracking import TaskCfg, TrackingTask
 
 FALL_HEIGHT_M: float = TaskCfg.fall_height_m
 """Pelvis height below which the robot counts as fallen in a free rollout (the tracking task's threshold)."""
@@ -92,22 +92,6 @@ class Trace:
         return (np.arange(self.steps) + 1) * self.dt_s
 
 
-class ExplicitResetTask(TrackingTask):
-    """The tracking task without automatic resets: a finished world stays as it is until an
-    explicit ``reset(ids, clip=..., time_s=...)`` (evaluation episodes end where they end)."""
-
-    def __init__(self, cfg: TaskCfg, clips: list) -> None:
-        self._auto = True
-        super().__init__(cfg, clips)
-        self._auto = False
-
-    def reset(self, world_ids: np.ndarray, clip: np.ndarray | None = None, time_s: np.ndarray | None = None) -> None:
-        """Skip the step's reset of finished worlds; explicit resets still apply."""
-        if clip is None and time_s is None and not self._auto:
-            return
-        super().reset(world_ids, clip, time_s)
-
-
 def make_free_task(clips: list, clip_index: np.ndarray, seed: int, randomization: RandomizationCfg,
                    threads: int = 0, policy: EvalPolicy | None = None) -> TrackingTask:
     """A task of ``len(clip_index)`` worlds, each at its clip's first frame, that only falls can end;
@@ -117,8 +101,8 @@ def make_free_task(clips: list, clip_index: np.ndarray, seed: int, randomization
         raise LwbcError("an experiment batch needs at least one world")
     cfg = TaskCfg(num_envs=n, seed=seed, threads=threads, randomization=randomization, episode_length_s=1e9,
                   curriculum=False, max_keypoint_err_m=math.inf, max_keypoint_height_err_m=math.inf, terminate=False,
-                  **(policy.task_overrides if policy is not None else {}))  # type: ignore[arg-type]
-    task = ExplicitResetTask(cfg, clips)
+                  auto_reset=False, **(policy.task_overrides if policy is not None else {}))  # type: ignore[arg-type]
+    task = TrackingTask(cfg, clips)
     task.reset(np.arange(n), clip=np.asarray(clip_index, np.int64), time_s=np.zeros(n))
     return task
 

@@ -24,7 +24,7 @@ import numpy as np
 from lwbc.eval import metrics as M
 
 if TYPE_CHECKING:
-    from lwbc.train.task import TrackingTask
+    from lwbc.tasks.tracking import TrackingTask
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ class CommandGhost:
     """Per control step, the reference robot state (qpos) and keypoints of the active plan line."""
 
     def __init__(self, families: list[dict[str, Any]], clips: list) -> None:
-        from lwbc.train.reference import ReferenceMotions
+        from lwbc.tasks.reference import ReferenceMotions
 
         self.clip_of = [reference_clip_index(f, clips) for f in families]
         self.names = [None if i is None else clips[i].name for i in self.clip_of]

@@ -1,6 +1,6 @@
 """Policies as evaluation sees them: one interface over teacher, CVAE, MLP, ONNX and test policies.
 
-An :class:`EvalPolicy` is handed a :class:`~lwbc.train.task.TrackingTask` at the start of a batch
+An :class:`EvalPolicy` is handed a :class:`~lwbc.tasks.tracking.TrackingTask` at the start of a batch
 of episodes (with each world's text command) and returns absolute joint PD targets every control
 step. The adapters hide how each kind is driven:
 
@@ -35,7 +35,7 @@ from lwbc.eval.provenance import encoder_for, file_sha256
 if TYPE_CHECKING:
     from lwbc.policies.checkpoint import Policy
     from lwbc.text.encoders import TextEncoder
-    from lwbc.train.task import TrackingTask
+    from lwbc.tasks.tracking import TrackingTask
 
 TEST_POLICIES: tuple[str, ...] = ("test:reference", "test:stand", "test:kinematic", "test:home")
 
@@ -62,13 +62,13 @@ class EvalPolicy:
     @property
     def task_overrides(self) -> dict[str, object]:
         """Task settings this policy needs (robot PD gains, teacher observation set; see
-        :func:`lwbc.train.task.task_overrides_for_contract`; none for test policies) and the
+        :func:`lwbc.tasks.tracking.task_overrides_for_contract`; none for test policies) and the
         external robot model when one is set (:attr:`robot_mjcf`)."""
         robot = {"robot_mjcf": self.robot_mjcf} if self.robot_mjcf else {}
         contract = getattr(getattr(self, "policy", None), "contract", None)
         if contract is None:
             return robot
-        from lwbc.train.task import task_overrides_for_contract
+        from lwbc.tasks.tracking import task_overrides_for_contract
 
         return {**task_overrides_for_contract(contract), **robot}
 

@@ -42,7 +42,7 @@ from lwbc.policies.checkpoint import Policy
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.randomization import make_randomization_cfg
 from lwbc.text.encoders import TextEncoder, check_encoder_matches
-from lwbc.train.rewards import compute_keypoint_tracking
+from lwbc.tasks.rewards import compute_keypoint_tracking
 
 DEFAULT_TEXT_RATE_HZ = 10.0
 FIDELITY_KEYS: tuple[str, ...] = ("family", "family_source", "family_caption", "family_similarity", "signature",

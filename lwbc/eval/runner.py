@@ -1,7 +1,7 @@
 """Run a suite's episodes for one policy on the batched tracking task, writing rows as they finish.
 
 Episodes are (clip or command) x seed, seed-major. They run in batches of at most
-``max_worlds`` worlds, one world per episode, in one :class:`~lwbc.train.task.TrackingTask`
+``max_worlds`` worlds, one world per episode, in one :class:`~lwbc.tasks.tracking.TrackingTask`
 whose simulator seed is ``base_seed + batch index``: the batches are fixed by the suite alone,
 so the same suite with the same seeds gives identical metrics, and a resumed run reruns a
 partly finished batch exactly. Every world starts at its clip's first frame (reference-state
@@ -44,7 +44,6 @@ import pandas as pd
 
 from lwbc.errors import LwbcError
 from lwbc.eval import metrics as M
-from lwbc.eval.drive import ExplicitResetTask
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy, reference_state
@@ -56,7 +55,7 @@ from lwbc.eval.results import (
 from lwbc.eval.suite import SuiteCfg
 from lwbc.robot.g1 import make_g1_cfg
 from lwbc.sim.randomization import RandomizationCfg
-from lwbc.train.task import TaskCfg, TrackingTask
+from lwbc.tasks.tracking import TaskCfg, TrackingTask
 
 
 
@@ -85,7 +84,7 @@ def make_eval_task_cfg(num_envs: int, seed: int, threads: int, randomization: Ra
     names = {f.name for f in fields(TaskCfg)}
     off = {k: v for k, v in _TRAINING_TERMINATIONS_OFF.items() if k in names}
     return TaskCfg(num_envs=num_envs, seed=seed, threads=threads, randomization=randomization,
-                   episode_length_s=1e9, curriculum=False, terminate=False, **off,
+                   episode_length_s=1e9, curriculum=False, terminate=False, auto_reset=False, **off,
                    **(overrides or {}))  # type: ignore[arg-type]
 
 
@@ -178,7 +177,7 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
     if policy.needs_text and any(not e.command for e in batch):
         missing = next(e.clip for e in batch if not e.command)
         raise LwbcError(f"clip {missing!r} has no caption, so the student {policy.source} has no command for it")
-    task = ExplicitResetTask(make_eval_task_cfg(n, seed, threads, make_suite_randomization(suite),
+    task = TrackingTask(make_eval_task_cfg(n, seed, threads, make_suite_randomization(suite),
                                                 policy.task_overrides), clips)
     recorder: EpisodeRecorder | None = None
     try:

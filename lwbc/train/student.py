@@ -67,7 +67,7 @@ from lwbc.text.encoders import TextEncoder
 from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker
 from lwbc.train.states import LATEST_MARKER, latest_state
-from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
+from lwbc.tasks.tracking import TaskCfg, TrackingTask, make_task_cfg
 
 log = logging.getLogger(__name__)
 
@@ -165,7 +165,7 @@ def load_teacher(path: str | os.PathLike[str], action_scale_rad: float,
                         f"uses {wanted[0]} rad")
     if task is not None:
         from lwbc.policies.checkpoint import contract_of
-        from lwbc.train.task import task_overrides_for_contract
+        from lwbc.tasks.tracking import task_overrides_for_contract
 
         for key, value in task_overrides_for_contract(contract_of(meta)).items():
             if key != "action_scale_per_joint" and getattr(task, key) != value:  # scales: checked above

@@ -14,7 +14,7 @@ def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
     """The residual scale (rad, first joint) the teacher checkpoint was trained with, and the task
     settings its contract fixes (robot gains, observation set, per-joint scales)."""
     from lwbc.policies.checkpoint import contract_of, read_checkpoint
-    from lwbc.train.task import task_overrides_for_contract
+    from lwbc.tasks.tracking import task_overrides_for_contract
 
     meta, _ = read_checkpoint(teacher)
     if meta["kind"] != "teacher":

@@ -33,7 +33,7 @@ import torch
 from lwbc.errors import LwbcError
 from lwbc.train import distributed
 from lwbc.train.states import LATEST_MARKER, latest_state
-from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
+from lwbc.tasks.tracking import TaskCfg, TrackingTask, make_task_cfg
 from lwbc.train.vecenv import TrackingVecEnv
 
 log = logging.getLogger(__name__)

@@ -7,8 +7,8 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from lwbc.train.mirror import action_mirror, teacher_obs_mirror
-from lwbc.train.task import TrackingTask
+from lwbc.tasks.mirror import action_mirror, teacher_obs_mirror
+from lwbc.tasks.tracking import TrackingTask
 
 
 class TrackingVecEnv(VecEnv):

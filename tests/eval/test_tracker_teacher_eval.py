@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from lwbc.eval.drive import ExplicitResetTask, make_free_task
+from lwbc.eval.drive import make_free_task
 from lwbc.eval.policies import load_eval_policy
 from lwbc.eval.runner import make_eval_task_cfg
 from lwbc.sim.randomization import make_randomization_cfg
+from lwbc.tasks.tracking import TrackingTask
 from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
 
 
@@ -23,7 +24,7 @@ def test_a_tracker_teacher_is_evaluated_on_its_gains_and_observation(tiny_clips,
     policy = load_eval_policy(str(path))
     assert policy.task_overrides["observation"] == "tracker"
     rand = make_randomization_cfg(enabled=False)
-    task = ExplicitResetTask(make_eval_task_cfg(2, 0, 1, rand, policy.task_overrides), tiny_clips)
+    task = TrackingTask(make_eval_task_cfg(2, 0, 1, rand, policy.task_overrides), tiny_clips)
     task.reset(np.arange(2), clip=np.zeros(2, dtype=np.int64), time_s=np.zeros(2))
     assert task.observation().shape == (2, 379)
     assert np.allclose(task.sim._kp, leg_kp_train)

@@ -134,7 +134,7 @@ def test_test_policy_names() -> None:
 
 def test_training_terminations_never_end_an_evaluation_episode(eval_clips, monkeypatch) -> None:
     """Even a task that flags every step as terminated cannot shorten an episode: eval applies its own rule."""
-    from lwbc.train.task import TrackingTask
+    from lwbc.tasks.tracking import TrackingTask
 
     original = TrackingTask.step_targets
 

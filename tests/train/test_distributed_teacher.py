@@ -111,7 +111,7 @@ def test_world_size_without_torchrun_is_refused(monkeypatch) -> None:
 
 def test_each_rank_gets_its_own_seed_and_a_share_of_the_cores() -> None:
     """Rank r simulates with seed + r; with 0 threads the machine's cores are split among its ranks."""
-    from lwbc.train.task import make_task_cfg
+    from lwbc.tasks.tracking import make_task_cfg
 
     cfg = make_task_cfg(num_envs=4, seed=7)
     one = distributed.DistInfo()

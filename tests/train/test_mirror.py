@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.sim.layout import offsets
-from lwbc.train.mirror import TEACHER_OBS_LAYOUT, action_mirror, proprio_mirror, teacher_obs_mirror
+from lwbc.tasks.mirror import TEACHER_OBS_LAYOUT, action_mirror, proprio_mirror, teacher_obs_mirror
 
 
 def _apply(m, x):

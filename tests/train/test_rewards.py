@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lwbc.train import rewards as r
+from lwbc.tasks import rewards as r
 
 
 def test_weights_are_the_papers_15_terms() -> None:

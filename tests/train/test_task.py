@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lwbc.train.task import TrackingTask, make_task_cfg
+from lwbc.tasks.tracking import TrackingTask, make_task_cfg
 
 
 def test_observation_is_316_dims_and_reference_matches_at_reset(tiny_clips) -> None:
@@ -38,6 +38,21 @@ def test_terminated_worlds_are_reset(tiny_clips) -> None:
     res = task.step(np.zeros((2, 27)))
     assert res.terminated[0] and res.reward[0] < -1.0
     assert task.episode_time_s[0] == 0.0 and task.episode_time_s[1] > 0.0
+    task.close()
+
+
+def test_without_auto_reset_a_terminated_world_stays_until_an_explicit_reset(tiny_clips) -> None:
+    """auto_reset=False (evaluation): the step leaves a finished world as it is; an explicit reset still applies."""
+    import dataclasses
+
+    cfg = dataclasses.replace(make_task_cfg(num_envs=2, seed=2, randomize=False, threads=1), auto_reset=False)
+    task = TrackingTask(cfg, tiny_clips)
+    task.sim.qpos[0, 3:7] = [np.cos(0.6), np.sin(0.6), 0.0, 0.0]  # world 0 tilted by 69 degrees
+    res = task.step(np.zeros((2, 27)))
+    assert res.terminated[0]
+    assert task.episode_time_s[0] > 0.0 and abs(task.sim.qpos[0, 4]) > 0.3  # not re-initialised: still tilted
+    task.reset(np.array([0]), clip=np.array([0]), time_s=np.array([0.0]))
+    assert task.episode_time_s[0] == 0.0 and abs(task.sim.qpos[0, 4]) < 0.1
     task.close()
 
 

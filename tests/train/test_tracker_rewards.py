@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.math import yaw_rotmat
-from lwbc.train import tracker_rewards as T
-from lwbc.train.reference import reference_foot_contact
+from lwbc.tasks import tracker_rewards as T
+from lwbc.tasks.reference import reference_foot_contact
 
 
 def _yaw(deg: float, n: int = 1) -> np.ndarray:

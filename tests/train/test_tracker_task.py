@@ -11,9 +11,9 @@ import torch
 from lwbc.errors import LwbcError
 from lwbc.robot.joints import POLAR_SIGN
 from lwbc.sim.layout import TRACKER_REFERENCE_LAYOUT, offsets
-from lwbc.train.mirror import teacher_obs_mirror
-from lwbc.train.sampling import PhaseSampler
-from lwbc.train.task import TrackingTask, make_task_cfg
+from lwbc.tasks.mirror import teacher_obs_mirror
+from lwbc.tasks.sampling import PhaseSampler
+from lwbc.tasks.tracking import TrackingTask, make_task_cfg
 from lwbc.train.teacher import TeacherTrainer, cfg_to_json, check_finite, make_teacher_train_cfg, upgrade_config
 
 
@@ -85,7 +85,7 @@ def test_standing_through_a_turn_ends_the_episode_on_heading(tiny_clips) -> None
 
 def test_tracker_task_rejects_weights_of_another_preset() -> None:
     """A paper weight table given to the tracker preset names the unknown and missing terms."""
-    from lwbc.train.rewards import REWARD_WEIGHTS
+    from lwbc.tasks.rewards import REWARD_WEIGHTS
 
     with pytest.raises(LwbcError, match="missing"):
         make_task_cfg(num_envs=1, preset="tracker", reward_weights=tuple(REWARD_WEIGHTS.items()))

@@ -19,7 +19,7 @@ walking episodes after about 0.7 s, before the policy could learn to step (measu
 first 250 PPO iterations), a choice motion trackers commonly make for the same reason. Time-outs: the clip
 ends (clips end cleanly, they do not loop) or the episode reaches ``episode_length_s``.
 
-Presets (``TaskCfg.preset``, tables in :mod:`lwbc.train.terms`): ``paper`` is everything
+Presets (``TaskCfg.preset``, tables in :mod:`lwbc.tasks.terms`): ``paper`` is everything
 above; ``tracker`` (``make_task_cfg(preset="tracker")``) tracks the pelvis as an anchor in
 position and orientation, the keypoints relative to it, all joints, root velocities and the
 feet (position, velocity, contact pattern), with penalties relative to the reference and the
@@ -27,7 +27,7 @@ effort penalties phased in; it terminates on per-body height errors (hands loose
 relative to the reference, heading and anchor drift; its observation adds the full 27-joint
 reference and the anchor's reference pose (``TRACKER_REFERENCE_LAYOUT``); all joints use 10 Hz
 PD loops with a per-joint action scale of 0.25 * effort limit / kp; start phases are drawn
-where the policy fails (:mod:`lwbc.train.sampling`).
+where the policy fails (:mod:`lwbc.tasks.sampling`).
 
 Curriculum: worlds draw hard clips with probability ``level`` (0 at the start, so only easy
 clips). After every ``curriculum_window`` finished episodes, if at least 80 % of them ended
@@ -49,10 +49,10 @@ from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS
 from lwbc.math import quat_to_rotmat
 from lwbc.sim.randomization import RandomizationCfg, make_randomization_cfg
-from lwbc.train import rewards as R
-from lwbc.train import terms as TM
-from lwbc.train.reference import ClipLike, ReferenceMotions
-from lwbc.train.sampling import PhaseSampler
+from lwbc.tasks import rewards as R
+from lwbc.tasks import terms as TM
+from lwbc.tasks.reference import ClipLike, ReferenceMotions
+from lwbc.tasks.sampling import PhaseSampler
 
 REFERENCE_OFFSETS_S: tuple[float, ...] = (0.02, 0.1, 0.2, 0.3, 0.4, 0.5)
 """Look-ahead of the 6 reference keypoint frames in the teacher observation."""
@@ -83,7 +83,7 @@ class TaskCfg:
     reward_weights: tuple[tuple[str, float], ...] = tuple(R.REWARD_WEIGHTS.items())
     """Weights of the preset's reward terms (every term of the preset, by name)."""
     preset: str = "paper"
-    """Reward and termination tables (:mod:`lwbc.train.terms`): ``paper`` or ``tracker``."""
+    """Reward and termination tables (:mod:`lwbc.tasks.terms`): ``paper`` or ``tracker``."""
     observation: str = "paper"
     """Teacher observation set: ``paper`` (316 dims) or ``tracker`` (379: full joint and anchor reference)."""
     leg_natural_freq_hz: float = 30.0
@@ -94,9 +94,13 @@ class TaskCfg:
     penalty_ramp_env_steps: float = 0.0
     """Regularisers rise linearly from 10 % to full weight over this many env steps (0: full from the start)."""
     adaptive_sampling: bool = False
-    """Draw start phases where episodes fail (:class:`~lwbc.train.sampling.PhaseSampler`) instead of uniformly."""
+    """Draw start phases where episodes fail (:class:`~lwbc.tasks.sampling.PhaseSampler`) instead of uniformly."""
     terminate: bool = True
     """Apply the preset's terminations (evaluation applies its own success rule and switches them off)."""
+    auto_reset: bool = True
+    """Reset the worlds whose episode ended at the end of each :meth:`TrackingTask.step` (training).
+    Off, a finished world stays as it is until an explicit ``reset(ids, clip=..., time_s=...)``
+    (evaluation: episodes end where they end)."""
     max_anchor_height_err_m: float = 0.25
     max_foot_height_err_m: float = 0.25
     max_hand_height_err_m: float = 0.4
@@ -384,7 +388,8 @@ class TrackingTask:
                                                                axis=-1).mean())
         log["Task/regulariser_scale"] = ramp
         log["Task/sim_failures_total"] = float(info.failures_total)
-        self.reset(done_ids)
+        if self.cfg.auto_reset:
+            self.reset(done_ids)
         return StepResult(obs=self.observation(), reward=reward, terminated=terminated,
                           time_out=time_out, log=log)
 

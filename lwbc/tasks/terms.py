@@ -4,7 +4,7 @@ A preset is data: a table of reward terms (weight, kernel, whether it is a regul
 table of termination terms, each a small function of :class:`StepInputs` (the state after a
 control step and the reference of that instant). ``paper`` is the paper's 15-term table with
 its terminations; ``tracker`` tracks an anchor body, anchor-relative keypoints, joints,
-velocities and the feet (:mod:`lwbc.train.tracker_rewards`) and terminates on per-body height,
+velocities and the feet (:mod:`lwbc.tasks.tracker_rewards`) and terminates on per-body height,
 orientation relative to the reference, heading and anchor drift. The task sums
 ``weight * term`` (regularisers scaled by the phase-in factor), logs every term's mean, and ends
 an episode when any termination term is true.
@@ -21,8 +21,8 @@ import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
 from lwbc.math import quat_to_rotmat, yaw_of_rotmat
-from lwbc.train import rewards as R
-from lwbc.train import tracker_rewards as T
+from lwbc.tasks import rewards as R
+from lwbc.tasks import tracker_rewards as T
 
 FOOT_KEYPOINTS = slice(5, 7)
 """Left and right foot in the keypoint order (torso, elbows, hands, feet)."""
