@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
-from lwbc.sim.observations import ObservationHistory
+from lwbc.sim.observations import HistoryBuffer
 from lwbc.sim.randomization import make_randomization_cfg
 
 N = 16
@@ -47,11 +47,11 @@ def test_bench_teacher_state(benchmark, sim: BatchedSim) -> None:
 
 def test_bench_history_append(benchmark) -> None:
     """Appending one control step to the 10 Hz student history and reading it back."""
-    hist = ObservationHistory(N, 90)
-    hist.reset(np.arange(N), np.zeros((N, 90)))
+    hist = HistoryBuffer(steps=20, obs_dim=90, stride=5)
+    hist.push(np.zeros((N, 90)))
     obs = np.ones((N, 90))
 
     def run() -> np.ndarray:
-        hist.append(obs)
-        return hist.get()
+        hist.push(obs)
+        return hist.array
     assert benchmark(run).shape == (N, 20, 90)

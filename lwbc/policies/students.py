@@ -45,6 +45,7 @@ from torch import nn
 from lwbc.errors import LwbcError, choices_message
 from lwbc.policies.contract import PolicyContract, check_keys, contract_of
 from lwbc.sim.layout import NUM_ACTIONS, PROPRIO_LAYOUT, STUDENT_HISTORY_STEPS, size
+from lwbc.sim.observations import HistoryBuffer
 from lwbc.text.encoders import TextEncoder, check_encoder_matches
 
 STUDENT_ARCHS: tuple[str, ...] = ("cvae", "mlp")
@@ -221,71 +222,6 @@ def make_student(cfg: StudentCfg) -> CvaeStudent | MlpStudent:
 def num_params(module: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
-
-
-class HistoryBuffer:
-    """Per-world proprio history, oldest first, sampled every ``stride`` control steps.
-
-    After ``reset`` a world's next ``push`` fills every slot with that observation (no zeros
-    from before the episode); afterwards a sample is appended on each ``stride``-th step.
-    """
-
-    def __init__(self, steps: int, obs_dim: int, stride: int) -> None:
-        self.steps, self.obs_dim, self.stride = steps, obs_dim, stride
-        self.array = np.zeros((0, steps, obs_dim), np.float32)
-        self._count = np.zeros(0, np.int64)
-        self._fresh = np.zeros(0, bool)
-
-    def reset(self, world_ids: np.ndarray | list[int] | None = None) -> None:
-        """Mark worlds (all when None) as starting a new episode."""
-        if world_ids is None or self._fresh.size == 0:
-            # Before the first push every world starts fresh anyway (the world count is unknown yet).
-            self._fresh[:] = True
-            return
-        ids = np.asarray(world_ids, np.int64)
-        if ids.size and (ids.min() < 0 or ids.max() >= self._fresh.size):
-            raise LwbcError(f"reset: world ids must be in [0, {self._fresh.size}), got {ids.min()}..{ids.max()}")
-        self._fresh[ids] = True
-
-    def push(self, proprio: np.ndarray) -> np.ndarray:
-        """Record this control step's observations (N, obs_dim); returns which worlds' history changed."""
-        n = proprio.shape[0]
-        if n != self.array.shape[0]:
-            self.array = np.zeros((n, self.steps, self.obs_dim), np.float32)
-            self._count = np.zeros(n, np.int64)
-            self._fresh = np.ones(n, bool)
-        fresh = self._fresh.copy()
-        due = self._count % self.stride == 0
-        # Fast paths first: at batch 1 numpy's boolean indexing costs more than the copy itself.
-        if fresh.any():
-            self._count[fresh] = 0
-            self.array[fresh] = proprio[fresh, None, :]
-            due &= ~fresh
-            self._fresh[:] = False
-        if due.all():
-            self.array[:, :-1] = self.array[:, 1:]
-            self.array[:, -1] = proprio
-        elif due.any():
-            self.array[due, :-1] = self.array[due, 1:]
-            self.array[due, -1] = proprio[due]
-        self._count += 1
-        return fresh | due
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        """Copies of everything :meth:`push` evolves: ``array`` (N, steps, obs_dim), ``count`` and ``fresh`` (N,)."""
-        return {"array": self.array.copy(), "count": self._count.copy(), "fresh": self._fresh.copy()}
-
-    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
-        """Restore what :meth:`get_state` returned (a buffer of the same ``steps`` and ``obs_dim``)."""
-        try:
-            array, count, fresh = (np.asarray(state[k]) for k in ("array", "count", "fresh"))
-        except KeyError as err:
-            raise LwbcError(f"history state lacks {err}; expected keys: array, count, fresh") from None
-        n = len(array) if array.ndim == 3 else -1
-        if array.shape[1:] != (self.steps, self.obs_dim) or count.shape != (n,) or fresh.shape != (n,):
-            raise LwbcError(f"history state shapes {array.shape}, {count.shape}, {fresh.shape}; expected "
-                            f"(N, {self.steps}, {self.obs_dim}), (N,), (N,)")
-        self.array, self._count, self._fresh = array.astype(np.float32), count.astype(np.int64), fresh.astype(bool)
 
 
 class StudentPolicyBase:

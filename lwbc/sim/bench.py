@@ -24,7 +24,8 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.sim.batch import FULL_STATE, BatchedSim, available_cores, make_sim_cfg
-from lwbc.sim.observations import ObservationHistory
+from lwbc.sim.layout import STUDENT_HISTORY_RATE_HZ, STUDENT_HISTORY_STEPS
+from lwbc.sim.observations import HistoryBuffer
 from lwbc.sim.randomization import make_randomization_cfg
 
 log = logging.getLogger(__name__)
@@ -84,8 +85,9 @@ class StateRecorder:
 def env_runner(sim: BatchedSim, name: str, recorder: StateRecorder | None = None) -> Runner:
     """Full control step: step, observations, history, reset of fallen worlds."""
     targets = np.tile(sim.home_joint_pos, (sim.num_envs, 1))
-    history = ObservationHistory.for_control_rate(sim.num_envs, sim.proprio_obs().shape[1], 1.0 / sim.dt_s)
-    history.reset(np.arange(sim.num_envs), sim.proprio_obs())
+    history = HistoryBuffer(STUDENT_HISTORY_STEPS, sim.proprio_obs().shape[1],
+                            int(round(1.0 / (sim.dt_s * STUDENT_HISTORY_RATE_HZ))))
+    history.push(sim.proprio_obs())
 
     def run(k: int) -> None:
         for _ in range(k):
@@ -97,10 +99,10 @@ def env_runner(sim: BatchedSim, name: str, recorder: StateRecorder | None = None
                 sim.reset(fallen)
             obs = sim.proprio_obs()
             sim.teacher_state()
-            history.append(obs)
             reset = np.union1d(fallen, np.flatnonzero(info.failed))
-            if len(reset):
-                history.reset(reset, obs[reset])
+            if len(reset):  # their next sample fills the whole history
+                history.reset(reset)
+            history.push(obs)
     return Runner(name, sim.num_envs, run)
 
 

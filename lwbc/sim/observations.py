@@ -1,4 +1,5 @@
-"""Observation builders, vectorised over worlds (leading axis N), and the student's history buffer.
+"""Observation builders, vectorised over worlds (leading axis N), and the student's proprio history
+buffer (:class:`HistoryBuffer`, the one the students, their trainer and the benchmarks use).
 
 Layouts come from ``lwbc.sim.layout``; each builder writes the named blocks in layout order and
 checks every block's width, so a layout change cannot silently shift the policy's inputs.
@@ -7,13 +8,14 @@ Frames: ``_w`` world, ``_b`` the pelvis (base) frame; quaternions are (w, x, y, 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.math import quat_to_rotmat
 from lwbc.sim.layout import (
-    PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, STUDENT_HISTORY_RATE_HZ, STUDENT_HISTORY_STEPS,
-    TEACHER_STATE_LAYOUT, Layout, offsets, size,
+    PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, TEACHER_STATE_LAYOUT, Layout, offsets, size,
 )
 
 
@@ -92,70 +94,72 @@ def build_teacher_state(base_lin_vel_b: np.ndarray, base_ang_vel_b: np.ndarray,
     })
 
 
-class ObservationHistory:
-    """Per-world ring buffer of observations sampled every ``decimation`` control steps.
+class HistoryBuffer:
+    """Per-world proprio history, oldest first, sampled every ``stride`` control steps.
 
-    The student sees its last ``steps`` observations at 10 Hz (2 s). ``reset`` fills a world's
-    whole buffer with its current observation; each ``append`` advances every world's own step
-    counter and stores the observation of the worlds whose counter reaches a multiple of
-    ``decimation``, so sampling is phase-locked to each world's reset.
+    After ``reset`` a world's next ``push`` fills every slot with that observation (no zeros
+    from before the episode); afterwards a sample is appended on each ``stride``-th step.
     """
 
-    def __init__(self, num_envs: int, obs_dim: int, steps: int = STUDENT_HISTORY_STEPS,
-                 decimation: int = 5) -> None:
-        if num_envs < 1 or obs_dim < 1 or steps < 1 or decimation < 1:
-            raise LwbcError(f"history needs num_envs, obs_dim, steps, decimation >= 1, got "
-                            f"{num_envs}, {obs_dim}, {steps}, {decimation}")
-        self.num_envs, self.obs_dim, self.steps, self.decimation = num_envs, obs_dim, steps, decimation
-        self._buf = np.zeros((num_envs, steps, obs_dim))
-        self._head = np.zeros(num_envs, dtype=np.int64)  # slot the next sample goes to (the oldest)
-        self._count = np.zeros(num_envs, dtype=np.int64)
-        self._rows = np.arange(num_envs)
-        self._ring = np.arange(steps)
+    def __init__(self, steps: int, obs_dim: int, stride: int) -> None:
+        self.steps, self.obs_dim, self.stride = steps, obs_dim, stride
+        self.array = np.zeros((0, steps, obs_dim), np.float32)
+        self._count = np.zeros(0, np.int64)
+        self._fresh = np.zeros(0, bool)
 
-    @classmethod
-    def for_control_rate(cls, num_envs: int, obs_dim: int, control_hz: float,
-                         rate_hz: float = STUDENT_HISTORY_RATE_HZ,
-                         steps: int = STUDENT_HISTORY_STEPS) -> ObservationHistory:
-        """A history sampled at ``rate_hz`` for a policy running at ``control_hz``."""
-        ratio = control_hz / rate_hz
-        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
-            raise LwbcError(f"history rate {rate_hz} Hz must divide the control rate {control_hz} Hz")
-        return cls(num_envs, obs_dim, steps, int(round(ratio)))
+    def reset(self, world_ids: np.ndarray | list[int] | None = None) -> None:
+        """Mark worlds (all when None) as starting a new episode."""
+        if world_ids is None or self._fresh.size == 0:
+            # Before the first push every world starts fresh anyway (the world count is unknown yet).
+            self._fresh[:] = True
+            return
+        ids = np.asarray(world_ids, np.int64)
+        if ids.size and (ids.min() < 0 or ids.max() >= self._fresh.size):
+            raise LwbcError(f"reset: world ids must be in [0, {self._fresh.size}), got {ids.min()}..{ids.max()}")
+        self._fresh[ids] = True
 
-    def _check(self, obs: np.ndarray, rows: int) -> None:
-        if obs.shape != (rows, self.obs_dim):
-            raise LwbcError(f"history expects observations of shape ({rows}, {self.obs_dim}), got {obs.shape}")
-
-    def reset(self, world_ids: np.ndarray, obs: np.ndarray) -> None:
-        """Fill the given worlds' buffers with their (k, obs_dim) current observations."""
-        ids = np.asarray(world_ids, dtype=np.int64)
-        self._check(obs, len(ids))
-        self._buf[ids] = obs[:, None, :]
-        self._head[ids] = 0
-        self._count[ids] = 0
-
-    def append(self, obs: np.ndarray) -> np.ndarray:
-        """Record one control step's (N, obs_dim) observations; return the worlds that sampled."""
-        self._check(obs, self.num_envs)
+    def push(self, proprio: np.ndarray) -> np.ndarray:
+        """Record this control step's observations (N, obs_dim); returns which worlds' history changed."""
+        n = proprio.shape[0]
+        if n != self.array.shape[0]:
+            self.array = np.zeros((n, self.steps, self.obs_dim), np.float32)
+            self._count = np.zeros(n, np.int64)
+            self._fresh = np.ones(n, bool)
+        fresh = self._fresh.copy()
+        due = self._count % self.stride == 0
+        # Fast paths first: at batch 1 numpy's boolean indexing costs more than the copy itself.
+        if fresh.any():
+            self._count[fresh] = 0
+            self.array[fresh] = proprio[fresh, None, :]
+            due &= ~fresh
+            self._fresh[:] = False
+        if due.all():
+            self.array[:, :-1] = self.array[:, 1:]
+            self.array[:, -1] = proprio
+        elif due.any():
+            self.array[due, :-1] = self.array[due, 1:]
+            self.array[due, -1] = proprio[due]
         self._count += 1
-        due = np.flatnonzero(self._count % self.decimation == 0)
-        if len(due):
-            self._buf[due, self._head[due]] = obs[due]
-            self._head[due] = (self._head[due] + 1) % self.steps
-        return due
+        return fresh | due
 
-    def get(self) -> np.ndarray:
-        """(N, steps, obs_dim) history, oldest first, newest sample last."""
-        order = (self._head[:, None] + self._ring[None, :]) % self.steps
-        return self._buf[self._rows[:, None], order]
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of everything :meth:`push` evolves: ``array`` (N, steps, obs_dim), ``count`` and ``fresh`` (N,)."""
+        return {"array": self.array.copy(), "count": self._count.copy(), "fresh": self._fresh.copy()}
 
-    def flat(self) -> np.ndarray:
-        """(N, steps * obs_dim) history, oldest first."""
-        return self.get().reshape(self.num_envs, -1)
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Restore what :meth:`get_state` returned (a buffer of the same ``steps`` and ``obs_dim``)."""
+        try:
+            array, count, fresh = (np.asarray(state[k]) for k in ("array", "count", "fresh"))
+        except KeyError as err:
+            raise LwbcError(f"history state lacks {err}; expected keys: array, count, fresh") from None
+        n = len(array) if array.ndim == 3 else -1
+        if array.shape[1:] != (self.steps, self.obs_dim) or count.shape != (n,) or fresh.shape != (n,):
+            raise LwbcError(f"history state shapes {array.shape}, {count.shape}, {fresh.shape}; expected "
+                            f"(N, {self.steps}, {self.obs_dim}), (N,), (N,)")
+        self.array, self._count, self._fresh = array.astype(np.float32), count.astype(np.int64), fresh.astype(bool)
 
 
 __all__ = [
-    "ObservationHistory", "build_privileged_obs", "build_proprio_obs", "build_teacher_state",
+    "HistoryBuffer", "build_privileged_obs", "build_proprio_obs", "build_teacher_state",
     "projected_gravity", "quat_to_rotmat", "to_base_frame", "to_world_frame",
 ]

@@ -60,9 +60,8 @@ import torch
 from lwbc.errors import LwbcError, choices_message
 from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
 from lwbc.policies.loading import build_module
-from lwbc.policies.students import (
-    PRESET_NAMES, STUDENT_ARCHS, CvaeStudent, HistoryBuffer, kl_divergence, make_student, make_student_cfg,
-)
+from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS, CvaeStudent, kl_divergence, make_student, make_student_cfg
+from lwbc.sim.observations import HistoryBuffer
 from lwbc.text.encoders import TextEncoder
 from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker

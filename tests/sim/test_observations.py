@@ -10,7 +10,7 @@ from lwbc.robot.joints import KEYPOINT_NAMES
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.layout import PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, TEACHER_STATE_LAYOUT, offsets
 from lwbc.math import quat_to_rotmat
-from lwbc.sim.observations import ObservationHistory, build_proprio_obs, projected_gravity, to_base_frame
+from lwbc.sim.observations import build_proprio_obs, projected_gravity, to_base_frame
 
 P, T, V = offsets(PROPRIO_LAYOUT), offsets(TEACHER_STATE_LAYOUT), offsets(PRIVILEGED_LAYOUT)
 
@@ -97,39 +97,3 @@ def test_a_block_of_the_wrong_width_is_one_clear_error() -> None:
     with pytest.raises(LwbcError, match="joint_pos"):
         build_proprio_obs(np.zeros((n, 29)), np.zeros((n, 27)), np.zeros((n, 3)), np.zeros((n, 3)),
                           np.zeros((n, 3)), np.zeros((n, 27)))
-
-
-def test_history_samples_every_fifth_control_step() -> None:
-    """At 50 Hz control a 10 Hz history keeps every 5th observation, newest last."""
-    hist = ObservationHistory.for_control_rate(2, 1, control_hz=50.0)
-    assert hist.decimation == 5 and hist.steps == 20
-    hist.reset(np.arange(2), np.zeros((2, 1)))
-    for k in range(1, 26):
-        hist.append(np.full((2, 1), float(k)))
-    h = hist.get()[0, :, 0]
-    assert h[-5:].tolist() == [5.0, 10.0, 15.0, 20.0, 25.0]
-    assert np.all(h[:-5] == 0.0)  # still the reset fill
-    assert hist.flat().shape == (2, 20)
-
-
-def test_history_reset_is_per_world_and_fills_with_the_current_obs() -> None:
-    """A reset world restarts its buffer and its 10 Hz phase; the other keeps its samples."""
-    hist = ObservationHistory(2, 1, steps=4, decimation=5)
-    hist.reset(np.arange(2), np.zeros((2, 1)))
-    for k in range(1, 11):
-        hist.append(np.full((2, 1), float(k)))
-    hist.reset([1], np.array([[-1.0]]))
-    for k in range(11, 14):
-        hist.append(np.full((2, 1), float(k)))
-    assert hist.get()[0, :, 0].tolist() == [0.0, 0.0, 5.0, 10.0]
-    assert hist.get()[1, :, 0].tolist() == [-1.0, -1.0, -1.0, -1.0]
-    hist.append(np.full((2, 1), 14.0))
-    hist.append(np.full((2, 1), 15.0))
-    assert hist.get()[0, :, 0].tolist() == [0.0, 5.0, 10.0, 15.0]
-    assert hist.get()[1, :, 0].tolist() == [-1.0, -1.0, -1.0, 15.0]
-
-
-def test_history_rejects_a_rate_that_does_not_divide_the_control_rate() -> None:
-    """15 Hz history at 50 Hz control cannot be sampled on control steps."""
-    with pytest.raises(LwbcError, match="must divide"):
-        ObservationHistory.for_control_rate(1, 1, control_hz=50.0, rate_hz=15.0)
