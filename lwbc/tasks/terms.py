@@ -21,8 +21,8 @@ import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
 from lwbc.math import quat_to_rotmat, yaw_of_rotmat
-from lwbc.tasks import rewards as R
-from lwbc.tasks import tracker_rewards as T
+from lwbc.tasks import rewards
+from lwbc.tasks import tracker_rewards
 
 FOOT_KEYPOINTS = slice(5, 7)
 """Left and right foot in the keypoint order (torso, elbows, hands, feet)."""
@@ -75,12 +75,12 @@ class StepInputs:
     @cached_property
     def body_rel(self) -> np.ndarray:
         """(N, 7, 3) robot keypoints relative to its pelvis, heading-aligned."""
-        return T.heading_frame_positions(self.sim.keypoint_pos_w, self.sim.sensor_base_pos_w, self.sim.rot_wb)
+        return tracker_rewards.heading_frame_positions(self.sim.keypoint_pos_w, self.sim.sensor_base_pos_w, self.sim.rot_wb)
 
     @cached_property
     def ref_body_rel(self) -> np.ndarray:
         """(N, 7, 3) reference keypoints relative to the reference pelvis, heading-aligned."""
-        return T.heading_frame_positions(self.ref_kp_w, self.ref_root_pos_w, self.ref_rot_wb)
+        return tracker_rewards.heading_frame_positions(self.ref_kp_w, self.ref_root_pos_w, self.ref_rot_wb)
 
     @cached_property
     def contact(self) -> np.ndarray:
@@ -114,49 +114,49 @@ def _sim(name: str) -> Callable[[StepInputs], np.ndarray]:
 
 
 PAPER_REWARDS: dict[str, RewardTerm] = {
-    "lin_vel_z": RewardTerm(-0.2, lambda s: R.compute_lin_vel_z(s.sim.base_lin_vel_b)),
-    "ang_vel_xy": RewardTerm(-0.05, lambda s: R.compute_ang_vel_xy(s.sim.base_ang_vel_b)),
-    "joint_torque": RewardTerm(-2e-6, lambda s: R.compute_joint_torque(s.sim.actuator_torque)),
-    "joint_acc": RewardTerm(-1e-7, lambda s: R.compute_joint_acc(s.sim.joint_acc)),
-    "action_rate": RewardTerm(-0.05, lambda s: R.compute_action_rate(s.applied, s.last_applied)),
-    "energy": RewardTerm(-1e-6, lambda s: R.compute_energy(s.sim.actuator_torque, s.sim.joint_vel)),
-    "termination": RewardTerm(-200.0, lambda s: R.compute_termination(s.terminated)),
-    "joint_limit": RewardTerm(-1.0, lambda s: R.compute_joint_limit(s.sim.joint_pos, s.task.joint_lo, s.task.joint_hi)),
-    "orientation": RewardTerm(-10.0, lambda s: R.compute_orientation(s.sim.projected_gravity_b)),
-    "feet_slide": RewardTerm(-0.1, lambda s: R.compute_feet_slide(s.sim.foot_contact_force, s.sim.foot_lin_vel_w)),
-    "hip_deviation": RewardTerm(-0.03, lambda s: R.compute_joint_deviation(s.sim.joint_pos, s.task.home,
+    "lin_vel_z": RewardTerm(-0.2, lambda s: rewards.compute_lin_vel_z(s.sim.base_lin_vel_b)),
+    "ang_vel_xy": RewardTerm(-0.05, lambda s: rewards.compute_ang_vel_xy(s.sim.base_ang_vel_b)),
+    "joint_torque": RewardTerm(-2e-6, lambda s: rewards.compute_joint_torque(s.sim.actuator_torque)),
+    "joint_acc": RewardTerm(-1e-7, lambda s: rewards.compute_joint_acc(s.sim.joint_acc)),
+    "action_rate": RewardTerm(-0.05, lambda s: rewards.compute_action_rate(s.applied, s.last_applied)),
+    "energy": RewardTerm(-1e-6, lambda s: rewards.compute_energy(s.sim.actuator_torque, s.sim.joint_vel)),
+    "termination": RewardTerm(-200.0, lambda s: rewards.compute_termination(s.terminated)),
+    "joint_limit": RewardTerm(-1.0, lambda s: rewards.compute_joint_limit(s.sim.joint_pos, s.task.joint_lo, s.task.joint_hi)),
+    "orientation": RewardTerm(-10.0, lambda s: rewards.compute_orientation(s.sim.projected_gravity_b)),
+    "feet_slide": RewardTerm(-0.1, lambda s: rewards.compute_feet_slide(s.sim.foot_contact_force, s.sim.foot_lin_vel_w)),
+    "hip_deviation": RewardTerm(-0.03, lambda s: rewards.compute_joint_deviation(s.sim.joint_pos, s.task.home,
                                                                            s.task.hip_index)),
-    "leg_deviation": RewardTerm(-0.01, lambda s: R.compute_joint_deviation(s.sim.joint_pos, s.task.home,
+    "leg_deviation": RewardTerm(-0.01, lambda s: rewards.compute_joint_deviation(s.sim.joint_pos, s.task.home,
                                                                            s.task.leg_index)),
-    "keypoint_tracking": RewardTerm(1.0, lambda s: R.compute_keypoint_tracking(s.sim.keypoint_pos_w, s.ref_kp_w)),
-    "joint_tracking": RewardTerm(1.0, lambda s: R.compute_joint_tracking(s.sim.joint_pos, s.ref.joint_pos)),
-    "single_stance": RewardTerm(1.5, lambda s: R.compute_single_stance(s.stance_time_s, s.ref.keypoint_pos_w[:, 5:7, 2])),
+    "keypoint_tracking": RewardTerm(1.0, lambda s: rewards.compute_keypoint_tracking(s.sim.keypoint_pos_w, s.ref_kp_w)),
+    "joint_tracking": RewardTerm(1.0, lambda s: rewards.compute_joint_tracking(s.sim.joint_pos, s.ref.joint_pos)),
+    "single_stance": RewardTerm(1.5, lambda s: rewards.compute_single_stance(s.stance_time_s, s.ref.keypoint_pos_w[:, 5:7, 2])),
 }
 """The paper's table (weights as published); no term is phased in."""
-assert tuple(PAPER_REWARDS) == tuple(R.REWARD_WEIGHTS) and all(
-    PAPER_REWARDS[k].weight == w for k, w in R.REWARD_WEIGHTS.items())
+assert tuple(PAPER_REWARDS) == tuple(rewards.REWARD_WEIGHTS) and all(
+    PAPER_REWARDS[k].weight == w for k, w in rewards.REWARD_WEIGHTS.items())
 
 TRACKER_REWARDS: dict[str, RewardTerm] = {
-    "anchor_pos": RewardTerm(0.5, lambda s: T.compute_anchor_pos(s.sim.sensor_base_pos_w, s.ref_root_pos_w)),
-    "anchor_ori": RewardTerm(0.5, lambda s: T.compute_anchor_ori(s.sim.rot_wb, s.ref_rot_wb)),
-    "body_pos": RewardTerm(1.0, lambda s: T.compute_body_pos(s.body_rel, s.ref_body_rel)),
-    "joint_pos": RewardTerm(1.0, lambda s: T.compute_joint_pos(s.sim.joint_pos, s.ref.joint_pos)),
-    "root_lin_vel": RewardTerm(1.0, lambda s: T.compute_root_lin_vel(s.sim.base_lin_vel_w, s.ref.root_lin_vel_w)),
-    "root_ang_vel": RewardTerm(1.0, lambda s: T.compute_root_ang_vel(s.sim.base_ang_vel_w, s.ref.root_ang_vel_w)),
-    "foot_pos": RewardTerm(0.5, lambda s: T.compute_foot_pos(s.body_rel[:, FOOT_KEYPOINTS],
+    "anchor_pos": RewardTerm(0.5, lambda s: tracker_rewards.compute_anchor_pos(s.sim.sensor_base_pos_w, s.ref_root_pos_w)),
+    "anchor_ori": RewardTerm(0.5, lambda s: tracker_rewards.compute_anchor_ori(s.sim.rot_wb, s.ref_rot_wb)),
+    "body_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_body_pos(s.body_rel, s.ref_body_rel)),
+    "joint_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_joint_pos(s.sim.joint_pos, s.ref.joint_pos)),
+    "root_lin_vel": RewardTerm(1.0, lambda s: tracker_rewards.compute_root_lin_vel(s.sim.base_lin_vel_w, s.ref.root_lin_vel_w)),
+    "root_ang_vel": RewardTerm(1.0, lambda s: tracker_rewards.compute_root_ang_vel(s.sim.base_ang_vel_w, s.ref.root_ang_vel_w)),
+    "foot_pos": RewardTerm(0.5, lambda s: tracker_rewards.compute_foot_pos(s.body_rel[:, FOOT_KEYPOINTS],
                                                              s.ref_body_rel[:, FOOT_KEYPOINTS])),
-    "foot_vel": RewardTerm(0.5, lambda s: T.compute_foot_vel(s.sim.foot_lin_vel_w, s.ref_foot_vel_w)),
-    "contact_match": RewardTerm(0.5, lambda s: T.compute_contact_match(s.contact, s.ref_contact)),
-    "feet_slide": RewardTerm(-0.5, lambda s: T.compute_loaded_foot_speed(s.sim.foot_contact_force,
-                                                                         s.sim.foot_lin_vel_w, R.FOOT_CONTACT_FORCE_N)),
-    "action_rate": RewardTerm(-0.1, lambda s: T.compute_residual_rate(s.residual, s.last_residual), True),
-    "joint_limit": RewardTerm(-10.0, lambda s: T.compute_soft_joint_limit(s.sim.joint_pos, s.task.joint_lo,
+    "foot_vel": RewardTerm(0.5, lambda s: tracker_rewards.compute_foot_vel(s.sim.foot_lin_vel_w, s.ref_foot_vel_w)),
+    "contact_match": RewardTerm(0.5, lambda s: tracker_rewards.compute_contact_match(s.contact, s.ref_contact)),
+    "feet_slide": RewardTerm(-0.5, lambda s: tracker_rewards.compute_loaded_foot_speed(s.sim.foot_contact_force,
+                                                                         s.sim.foot_lin_vel_w, rewards.FOOT_CONTACT_FORCE_N)),
+    "action_rate": RewardTerm(-0.1, lambda s: tracker_rewards.compute_residual_rate(s.residual, s.last_residual), True),
+    "joint_limit": RewardTerm(-10.0, lambda s: tracker_rewards.compute_soft_joint_limit(s.sim.joint_pos, s.task.joint_lo,
                                                                           s.task.joint_hi)),
-    "relative_tilt": RewardTerm(-1.0, lambda s: T.compute_relative_tilt(s.sim.projected_gravity_b,
+    "relative_tilt": RewardTerm(-1.0, lambda s: tracker_rewards.compute_relative_tilt(s.sim.projected_gravity_b,
                                                                         s.ref_projected_gravity_b)),
-    "joint_torque": RewardTerm(-2e-7, lambda s: R.compute_joint_torque(s.sim.actuator_torque), True),
-    "joint_acc": RewardTerm(-1e-8, lambda s: R.compute_joint_acc(s.sim.joint_acc), True),
-    "termination": RewardTerm(-50.0, lambda s: R.compute_termination(s.terminated)),
+    "joint_torque": RewardTerm(-2e-7, lambda s: rewards.compute_joint_torque(s.sim.actuator_torque), True),
+    "joint_acc": RewardTerm(-1e-8, lambda s: rewards.compute_joint_acc(s.sim.joint_acc), True),
+    "termination": RewardTerm(-50.0, lambda s: rewards.compute_termination(s.terminated)),
 }
 """Anchor, body, joint, velocity and foot tracking; penalties relative to the reference; the
 effort and smoothness penalties (torques and accelerations 10x below the paper's) phase in."""

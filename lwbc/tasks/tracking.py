@@ -49,8 +49,8 @@ from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS
 from lwbc.math import quat_to_rotmat
 from lwbc.sim.randomization import RandomizationCfg, make_randomization_cfg
-from lwbc.tasks import rewards as R
-from lwbc.tasks import terms as TM
+from lwbc.tasks import rewards
+from lwbc.tasks import terms
 from lwbc.tasks.reference import ClipLike, ReferenceMotions
 from lwbc.tasks.sampling import PhaseSampler
 
@@ -80,7 +80,7 @@ class TaskCfg:
     curriculum_window: int = 64
     curriculum_step: float = 0.2
     curriculum_max_level: float = 0.5
-    reward_weights: tuple[tuple[str, float], ...] = tuple(R.REWARD_WEIGHTS.items())
+    reward_weights: tuple[tuple[str, float], ...] = tuple(rewards.REWARD_WEIGHTS.items())
     """Weights of the preset's reward terms (every term of the preset, by name)."""
     preset: str = "paper"
     """Reward and termination tables (:mod:`lwbc.tasks.terms`): ``paper`` or ``tracker``."""
@@ -116,11 +116,11 @@ class TaskCfg:
     """An external G1 MJCF to simulate instead of the built-in model (sim2sim evaluation, ``lwbc eval --mjcf``)."""
 
     def __post_init__(self) -> None:
-        if self.preset not in TM.PRESETS:
-            raise LwbcError(choices_message("task preset", self.preset, TM.PRESETS))
+        if self.preset not in terms.PRESETS:
+            raise LwbcError(choices_message("task preset", self.preset, terms.PRESETS))
         if self.observation not in TEACHER_REFERENCE_LAYOUTS:
             raise LwbcError(choices_message("teacher observation", self.observation, tuple(TEACHER_REFERENCE_LAYOUTS)))
-        table = TM.reward_table(self.preset)
+        table = terms.reward_table(self.preset)
         names = set(dict(self.reward_weights))
         if names != set(table):
             unknown, missing = sorted(names - set(table)), sorted(set(table) - names)
@@ -169,11 +169,11 @@ def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, pre
         base: dict[str, object] = dict(
             preset="tracker", observation="tracker", leg_natural_freq_hz=10.0, action_scale_effort_fraction=0.25,
             penalty_ramp_env_steps=2e7, adaptive_sampling=True, curriculum=False,
-            reward_weights=tuple((k, t.weight) for k, t in TM.TRACKER_REWARDS.items()))
+            reward_weights=tuple((k, t.weight) for k, t in terms.TRACKER_REWARDS.items()))
     elif preset == "paper":
         rand, base = make_randomization_cfg(enabled=randomize), {}
     else:
-        raise LwbcError(choices_message("task preset", preset, TM.PRESETS))
+        raise LwbcError(choices_message("task preset", preset, terms.PRESETS))
     if "randomization" not in overrides:
         base["randomization"] = rand
     return TaskCfg(num_envs=num_envs, seed=seed, **{**base, **overrides})  # type: ignore[arg-type]
@@ -205,8 +205,8 @@ class TrackingTask:
         self.num_actions = self.sim.num_actions
         self.dt_s = self.sim.dt_s
         self.weights = dict(cfg.reward_weights)
-        self.reward_terms = TM.reward_table(cfg.preset)
-        self.termination_terms = TM.termination_table(cfg.preset)
+        self.reward_terms = terms.reward_table(cfg.preset)
+        self.termination_terms = terms.termination_table(cfg.preset)
         self.rng = np.random.default_rng(cfg.seed + 7919)
         self.home = self.sim.home_joint_pos
         self.joint_lo, self.joint_hi = self.sim.joint_lower_rad, self.sim.joint_upper_rad
@@ -351,8 +351,8 @@ class TrackingTask:
         self.env_steps_total += self.num_envs
         ref = self.ref.frame(self.clip, self.time_s)
         ref_contact, ref_foot_vel = self.ref.foot_state(self.clip, self.time_s)
-        self.stance_time_s = R.update_stance_time(self.stance_time_s, self.sim.foot_contact_force, self.dt_s)
-        inputs = TM.StepInputs(self, self.sim, ref, self.ref_offset_w, ref_contact, ref_foot_vel, residual,
+        self.stance_time_s = rewards.update_stance_time(self.stance_time_s, self.sim.foot_contact_force, self.dt_s)
+        inputs = terms.StepInputs(self, self.sim, ref, self.ref_offset_w, ref_contact, ref_foot_vel, residual,
                                self.last_residual, applied, self.last_action, self.stance_time_s, info.failed)
         log: dict[str, float] = {}
         terminated = np.zeros(self.num_envs, dtype=bool)
