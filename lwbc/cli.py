@@ -65,6 +65,9 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from lwbc.policies.export_checks import check_export_args
+
+    check_export_args(args.policy, args.onnx, args.rsl_rl, args.mjcf)  # before torch loads (seconds)
     from lwbc.policies.export import run_export
 
     return run_export(policy=args.policy, onnx_path=args.onnx, as_json=args.json, rsl_rl_path=args.rsl_rl,

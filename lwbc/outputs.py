@@ -51,13 +51,15 @@ def _looks_like(path: Path, suffix: str) -> bool:
     return len(head) == 0 or any(head.startswith(s) for s in signatures)
 
 
-def _check_parent(path: Path, what: str) -> None:
+def _check_parent(path: Path, what: str, named: Path | None = None) -> None:
+    """``path`` can be created: its nearest existing ancestor is a writable folder (``named``: the
+    path messages show, when it is not ``path`` itself)."""
     for parent in [path.parent, *path.parent.parents]:
         if parent.exists():
             if not parent.is_dir():
-                raise LwbcError(f"{what} {path}: cannot write there, {parent} is a file, not a folder")
+                raise LwbcError(f"{what} {named or path}: cannot write there, {parent} is a file, not a folder")
             if not os.access(parent, os.W_OK | os.X_OK):
-                raise LwbcError(f"{what} {path}: cannot write in {parent} (permission denied)")
+                raise LwbcError(f"{what} {named or path}: cannot write in {parent} (permission denied)")
             return
 
 
@@ -92,7 +94,7 @@ def check_output_dir(path: str | os.PathLike[str], what: str,
     for source in inputs:
         if source is not None and str(source) != "-" and _same_file(out, Path(source)):
             raise LwbcError(f"{what} {out} is one of this command's inputs; choose another folder")
-    _check_parent(out / "x", what)
+    _check_parent(out / "x", what, named=out)  # the folder itself must be creatable, or exist and be writable
     return out
 
 

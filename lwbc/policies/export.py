@@ -276,16 +276,9 @@ def run_export(policy: str, onnx_path: str | None = None, as_json: bool = False,
                mjcf_path: str | None = None, variant_seed: int = 0) -> int:
     """``lwbc export``: ONNX (``--onnx``, parity-checked), an rsl-rl checkpoint (``--rsl-rl``) and/or the
     G1 as MJCF (``--mjcf``: the sim2sim variant); prints what each file holds."""
-    if not (onnx_path or rsl_rl_path or mjcf_path):
-        raise LwbcError("nothing to export: give --onnx OUT.onnx, --rsl-rl OUT.pt and/or --mjcf OUT.xml")
-    from lwbc.outputs import check_output_file
-    from lwbc.policies.checkpoint import resolve_checkpoint
+    from lwbc.policies.export_checks import check_export_args
 
-    source = resolve_checkpoint(policy) if policy else None
-    for flag, out, suffixes in (("--onnx", onnx_path, (".onnx",)), ("--rsl-rl", rsl_rl_path, (".pt",)),
-                                ("--mjcf", mjcf_path, (".xml",))):
-        if out:  # before any work: never overwrite the checkpoint being exported or an unrelated file
-            check_output_file(out, flag, suffixes, inputs=[source])
+    check_export_args(policy, onnx_path, rsl_rl_path, mjcf_path)  # before any work
     result: dict[str, Any] = {}
     if mjcf_path:
         from lwbc.robot.external import write_variant_mjcf

@@ -174,8 +174,6 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
     num_mini_batches), typically together with ``init_from``."""
-    from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
-
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
     for name, value in (ppo_overrides or {}).items():
@@ -186,9 +184,16 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
     from lwbc.outputs import check_output_dir
 
     check_output_dir(out, "--out", inputs=[init_from, *motions.split(",")])
-    clips, motions_id = resolve_motions(motions)
     if num_envs is not None and num_envs < 1:
         raise LwbcError(f"--envs must be at least 1, got {num_envs}")
+    from lwbc.train.states import check_run_folder, resolve_init_from
+
+    check_run_folder(out, resume)  # these before rsl-rl loads (seconds) and before anything is written
+    if init_from is not None and not resume:
+        resolve_init_from(init_from)
+    from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
+
+    clips, motions_id = resolve_motions(motions)
     cfg = make_teacher_train_cfg(num_envs=num_envs or (256 if preset == "tracker" else 64), seed=seed,
                                  randomize=not no_randomization, preset=preset,
                                  save_interval=save_interval, iterations=iterations, **(ppo_overrides or {}))

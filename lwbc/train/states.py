@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
+
+from lwbc.errors import LwbcError
 
 LATEST_MARKER = "latest.txt"
 
@@ -14,3 +17,49 @@ def latest_state(run_dir: str | Path) -> Path | None:
     if not marker.is_file():
         return None
     return marker.parent / marker.read_text().strip()
+
+
+TEACHER_STATE_MARKER = b"lwbc-teacher-train"
+"""The ``format`` string every teacher training state pickles (:mod:`lwbc.train.teacher`)."""
+POLICY_MARKER = b"lwbc_meta_json"
+"""The key every policy checkpoint pickles (:mod:`lwbc.policies.checkpoint`)."""
+
+
+def check_run_folder(out: str | Path, resume: bool) -> None:
+    """Before anything loads: ``--resume`` needs a training state in ``out``, a new run needs none."""
+    latest = latest_state(out)
+    if resume and latest is None:
+        raise LwbcError(f"--resume: {out} holds no training state (no checkpoints/{LATEST_MARKER}); "
+                        "leave out --resume to start a new run there")
+    if not resume and latest is not None:
+        raise LwbcError(f"{out} already holds a run (latest {latest.name}); pass --resume or a new --out")
+
+
+def resolve_init_from(init_from: str | Path) -> Path:
+    """The training state ``--init-from`` names (a run folder's newest, or the file itself), checked
+    without loading torch: a policy checkpoint is refused by the key its archive holds."""
+    source = Path(init_from)
+    if source.is_dir():
+        newest = latest_state(source)
+        if newest is None:
+            raise LwbcError(f"--init-from {source}: no training state in it (no checkpoints/{LATEST_MARKER})")
+        source = newest
+    if not source.is_file():
+        raise LwbcError(f"--init-from {source}: no such training state")
+    pickled = _pickle_bytes(source)
+    # strings are pickled verbatim, so the markers are found without unpickling (the full check
+    # of the state still happens when it is loaded)
+    if pickled is not None and TEACHER_STATE_MARKER not in pickled and POLICY_MARKER in pickled:
+        raise LwbcError(f"--init-from {source}: not a teacher training state (a policy checkpoint); give a run "
+                        "folder or its checkpoints/train_*.pt written by `lwbc train teacher`")
+    return source
+
+
+def _pickle_bytes(path: Path) -> bytes | None:
+    """The pickle of a torch zip archive (``*/data.pkl``), or None when the file is not one."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = [n for n in archive.namelist() if n.endswith("/data.pkl") or n == "data.pkl"]
+            return archive.read(names[0]) if names else None
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return None

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any
 
 from lwbc.errors import LwbcError, choices_message
-from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS
 from lwbc.text.encoders import TEXT_ENCODER_NAMES
 
 
@@ -37,6 +36,13 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
     Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
     """
+    if encoder not in TEXT_ENCODER_NAMES:
+        raise LwbcError(choices_message("text encoder", encoder, TEXT_ENCODER_NAMES))
+    if encoder == "clip":  # missing weights are found before torch and the trainer load (seconds)
+        from lwbc.text.clip import resolve_clip_weights
+
+        resolve_clip_weights()
+    from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS
     from lwbc.text.encoders import make_text_encoder
     from lwbc.train.run import emit_result, resolve_motions, train_with_resume
     from lwbc.train.student import StudentTrainer, make_student_train_cfg
@@ -45,8 +51,6 @@ def run_train_student(teacher: str, arch: str, encoder: str, preset: str, motion
         raise LwbcError(choices_message("student arch", arch, STUDENT_ARCHS))
     if preset not in PRESET_NAMES:
         raise LwbcError(choices_message("width preset", preset, PRESET_NAMES))
-    if encoder not in TEXT_ENCODER_NAMES:
-        raise LwbcError(choices_message("text encoder", encoder, TEXT_ENCODER_NAMES))
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
     from lwbc.outputs import check_output_dir
