@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 import numpy as np
 
 import lwbc
-from lwbc.errors import LwbcError, choices_message
+from lwbc.errors import LwbcError, choices_message, short_reason
 from lwbc.sim import layout as L
 
 if TYPE_CHECKING:
@@ -276,8 +276,7 @@ def read_checkpoint(path_or_name: str | os.PathLike[str]) -> tuple[dict[str, Any
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # weights_only unpickling of arbitrary bytes raises many kinds (IndexError, ...)
-        raise LwbcError(f"{path}: not an lwbc checkpoint (torch could not read it: "
-                        f"{str(err).splitlines()[0][:200] if str(err) else type(err).__name__})") from err
+        raise LwbcError(f"{path}: not an lwbc checkpoint (torch could not read it: {short_reason(err)})") from err
     if not isinstance(blob, dict) or META_KEY not in blob or "state_dict" not in blob:
         raise LwbcError(f"{path}: not an lwbc checkpoint (no {META_KEY!r} / 'state_dict' entries)")
     try:

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lwbc.errors import LwbcError
+from lwbc.errors import LwbcError, short_reason
 from lwbc.train import distributed
 from lwbc.train.states import LATEST_MARKER, latest_state
 from lwbc.train.task import TaskCfg, TrackingTask, make_task_cfg
@@ -269,7 +269,7 @@ class TeacherTrainer:
         try:
             state = torch.load(path, weights_only=True)
         except Exception as error:
-            raise LwbcError(f"{path}: not a readable teacher training checkpoint ({error})") from None
+            raise LwbcError(f"{path}: not a readable teacher training checkpoint ({short_reason(error)})") from None
         if not isinstance(state, dict) or state.get("format") != "lwbc-teacher-train":
             kind = "a policy checkpoint" if isinstance(state, dict) and "lwbc_meta_json" in state else "not one"
             raise LwbcError(f"{path}: not a teacher training state ({kind}); give a run folder or its "
