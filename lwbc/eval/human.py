@@ -96,8 +96,8 @@ def human_summary(summary: Mapping[str, Any], result: Mapping[str, Any]) -> str:
     policies = list(summary.get("aggregates", {}))
     suite = summary.get("suite", {}).get("name", result.get("suite", "?"))
     confidence = 100.0 * float(summary.get("bootstrap", {}).get("confidence", 0.95))
-    lines = [f"suite {suite}, {len(policies)} polic{'y' if len(policies) == 1 else 'ies'}: "
-             f"headline metrics, mean [{confidence:g} % bootstrap CI over episodes]"]
+    lines = [(f"suite {suite}, {len(policies)} polic{'y' if len(policies) == 1 else 'ies'}: "
+              f"headline metrics, mean [{confidence:g} % bootstrap CI over episodes]")]
     rows = headline_rows(summary)
     if rows:
         lines.append(format_table(["experiment", "metric", *policies],
