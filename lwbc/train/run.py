@@ -55,9 +55,7 @@ def _build_cached(path: Path, what: str, load: Callable[[], list]) -> Path:
         from lwbc.motion.build import build_motion_library
 
         print(f"retargeting {what} once (cached at {path}) ...", file=sys.stderr)
-        library, failures = build_motion_library(load())
-        for failure in failures:
-            print(f"warning: {failure}", file=sys.stderr)
+        library, _ = build_motion_library(load())  # each clip's line (and why it was skipped) on stderr
         if library is None:
             raise LwbcError(f"{what}: no clip could be retargeted")
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -71,8 +69,8 @@ def _bvh_folder_motions(folder: Path) -> list:
     manifest = folder / "manifest.json"
     source = folder / "bvh" if (folder / "bvh").is_dir() else folder
     motions, failures = load_source("bvh", str(source), str(manifest) if manifest.is_file() else None)
-    for failure in failures:
-        print(f"warning: {failure}", file=sys.stderr)
+    for f in failures:
+        print(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}", file=sys.stderr)
     return motions
 
 
