@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_export(policy: str | None, onnx_path: str | None = None, as_json: bool = False,
                rsl_rl_path: str | None = None, mjcf_path: str | None = None, variant_seed: int = 0) -> int:
     """Write the requested files (what each holds goes to stderr); one JSON object with ``as_json``."""
+    from lwbc.policies.export_checks import check_export_args
+
+    check_export_args(policy, onnx_path, rsl_rl_path, mjcf_path)  # before torch loads (seconds)
     from lwbc.cli.output import print_json
     from lwbc.policies.export import export_files
 

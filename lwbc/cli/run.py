@@ -73,7 +73,6 @@ def run_run(policy: str, plan: str, out: str | None = None, seed: int = 0, no_ra
     from lwbc.eval.rollout import run_plan
     from lwbc.outputs import check_output_file
     from lwbc.policies.checkpoint import resolve_checkpoint
-    from lwbc.policies.loading import load_policy
 
     if seed < 0:
         raise LwbcError(f"--seed must be >= 0, got {seed}")
@@ -93,6 +92,8 @@ def run_run(policy: str, plan: str, out: str | None = None, seed: int = 0, no_ra
     # One world at batch 1: more torch threads only contend for the cores (measured ~10x slower
     # per step on a busy 2-core machine with the default thread count).
     torch.set_num_threads(1)
+    from lwbc.policies.loading import load_policy
+
     loaded = load_policy(checkpoint)
     print_err(f"running {len(parsed.commands)} command(s), {parsed.duration_s:.2f} s, with {loaded.kind} "
               f"{checkpoint} (seed {seed}, randomisation {'off' if no_randomization else 'on'})")

@@ -250,7 +250,6 @@ def check_contract(meta: dict[str, Any]) -> None:
 def load_eval_policy(spec: str) -> EvalPolicy:
     """A checkpoint path, shipped name, ``.onnx`` export or test policy name as an :class:`EvalPolicy`."""
     from lwbc.policies.checkpoint import KINDS, read_checkpoint, resolve_checkpoint
-    from lwbc.policies.loading import load_policy
 
     if spec.startswith("test:"):
         classes = {"test:reference": ReferencePolicy, "test:stand": StillPolicy, "test:home": HomePolicy,
@@ -269,6 +268,8 @@ def load_eval_policy(spec: str) -> EvalPolicy:
     if meta.get("kind") not in KINDS:
         raise LwbcError(f"{path}: " + choices_message("policy kind", meta.get("kind"), KINDS))
     check_contract(meta)
+    from lwbc.policies.loading import load_policy  # torch and rsl-rl: only once the file passed its checks
+
     name, sha = path.stem, file_sha256(path)
     if meta["kind"] == "teacher":
         return TeacherEval(load_policy(path), name, str(path), sha)

@@ -31,9 +31,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-
 import lwbc
-from lwbc.errors import LwbcError, choices_message
+from lwbc.errors import LwbcError, choices_message, short_reason
 from lwbc.policies.contract import (
     DEFAULT_ACTION_SCALE, Policy, PolicyContract, check_keys, contract_of, make_contract,
 )
@@ -119,8 +118,7 @@ def read_checkpoint(path_or_name: str | os.PathLike[str]) -> tuple[dict[str, Any
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # weights_only unpickling of arbitrary bytes raises many kinds (IndexError, ...)
-        raise LwbcError(f"{path}: not an lwbc checkpoint (torch could not read it: "
-                        f"{str(err).splitlines()[0][:200] if str(err) else type(err).__name__})") from err
+        raise LwbcError(f"{path}: not an lwbc checkpoint (torch could not read it: {short_reason(err)})") from err
     if not isinstance(blob, dict) or META_KEY not in blob or "state_dict" not in blob:
         raise LwbcError(f"{path}: not an lwbc checkpoint (no {META_KEY!r} / 'state_dict' entries)")
     try:

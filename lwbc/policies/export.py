@@ -198,16 +198,9 @@ def export_files(policy: str | None, onnx_path: str | None = None, rsl_rl_path: 
     """``lwbc export``: ONNX (``--onnx``, parity-checked), an rsl-rl checkpoint (``--rsl-rl``) and/or the
     G1 as MJCF (``--mjcf``: the sim2sim variant); reports what each file holds (progress log) and
     returns it."""
-    if not (onnx_path or rsl_rl_path or mjcf_path):
-        raise LwbcError("nothing to export: give --onnx OUT.onnx, --rsl-rl OUT.pt and/or --mjcf OUT.xml")
-    from lwbc.outputs import check_output_file
-    from lwbc.policies.checkpoint import resolve_checkpoint
+    from lwbc.policies.export_checks import check_export_args
 
-    source = resolve_checkpoint(policy) if policy else None
-    for flag, out, suffixes in (("--onnx", onnx_path, (".onnx",)), ("--rsl-rl", rsl_rl_path, (".pt",)),
-                                ("--mjcf", mjcf_path, (".xml",))):
-        if out:  # before any work: never overwrite the checkpoint being exported or an unrelated file
-            check_output_file(out, flag, suffixes, inputs=[source])
+    check_export_args(policy, onnx_path, rsl_rl_path, mjcf_path)  # before any work
     result: dict[str, Any] = {}
     if mjcf_path:
         from lwbc.robot.variant import write_variant_mjcf

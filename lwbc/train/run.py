@@ -56,9 +56,7 @@ def _build_cached(path: Path, what: str, load: Callable[[], list]) -> Path:
         from lwbc.motion.build import build_motion_library
 
         log.info(f"retargeting {what} once (cached at {path}) ...")
-        library, failures = build_motion_library(load())
-        for failure in failures:
-            log.warning(f"warning: {failure}")
+        library, _ = build_motion_library(load())  # each clip's line (and why it was skipped) in the progress log
         if library is None:
             raise LwbcError(f"{what}: no clip could be retargeted")
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -72,8 +70,8 @@ def _bvh_folder_motions(folder: Path) -> list:
     manifest = folder / "manifest.json"
     source = folder / "bvh" if (folder / "bvh").is_dir() else folder
     motions, failures = load_source("bvh", str(source), str(manifest) if manifest.is_file() else None)
-    for failure in failures:
-        log.warning(f"warning: {failure}")
+    for f in failures:
+        log.warning(f"lwbc: skipped {f.clip} ({f.stage} failed): {f.error}")
     return motions
 
 
@@ -165,8 +163,6 @@ def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_env
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
     num_mini_batches), typically together with ``init_from``."""
-    from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
-
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
     for name, value in (ppo_overrides or {}).items():
@@ -177,9 +173,16 @@ def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_env
     from lwbc.outputs import check_output_dir
 
     check_output_dir(out, "--out", inputs=[init_from, *motions.split(",")])
-    clips, motions_id = resolve_motions(motions)
     if num_envs is not None and num_envs < 1:
         raise LwbcError(f"--envs must be at least 1, got {num_envs}")
+    from lwbc.train.states import check_run_folder, resolve_init_from
+
+    check_run_folder(out, resume)  # these before rsl-rl loads (seconds) and before anything is written
+    if init_from is not None and not resume:
+        resolve_init_from(init_from)
+    from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
+
+    clips, motions_id = resolve_motions(motions)
     cfg = make_teacher_train_cfg(num_envs=num_envs or (256 if preset == "tracker" else 64), seed=seed,
                                  randomize=not no_randomization, preset=preset,
                                  save_interval=save_interval, iterations=iterations, **(ppo_overrides or {}))
