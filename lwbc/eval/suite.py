@@ -54,13 +54,17 @@ holds identical user-facing copies (a test keeps the two in step).
 from __future__ import annotations
 
 import math
-import re
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from lwbc.errors import LwbcError, choices_message
+from lwbc.eval.strict_toml import convert_value, line_of, read_table
+from lwbc.eval.experiment_tables import (
+    GENERALIZATION_CATEGORIES, CommandsCfg, GeneralizationCfg, InterpolationCfg, LatentCfg, StabilityCfg,
+    TransitionsCfg,
+)
 
 SUITE_FORMAT_VERSION = 1
 SHIPPED_SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
@@ -131,102 +135,6 @@ class RecordingCfg:
     mcap: bool = False
     """Write one MCAP file per episode, ``<out>/mcap/<policy>/<clip>_seed<k>.mcap`` (joint state, base
     pose, targets, command, latent, reference keypoints)."""
-
-
-@dataclass(frozen=True)
-class GeneralizationCfg:
-    """``[generalization]``: unseen text commands scored against the clip a person would expect."""
-
-    commands: tuple[tuple[str, ...], ...] = ()
-    """``[category, expected_clip, text]`` or ``[category, expected_clip, text, family]`` rows; category is
-    similar, moderate or different; the command family (:data:`lwbc.eval.fidelity.FAMILIES`) scores its
-    command fidelity (default: the family of the expected clip)."""
-    length_s: float = 4.0
-    seeds: int = 1
-    perturbed: bool = False
-    """Apply the suite's ``[perturbations]`` (else none)."""
-
-
-@dataclass(frozen=True)
-class CommandsCfg:
-    """``[commands]``: every training caption as a text-only command, scored against its own clip
-    (:mod:`lwbc.eval.commands`)."""
-
-    clips: tuple[str, ...] = ()
-    """Clips whose captions run; empty: every clip of the library that has a caption."""
-    captions_per_clip: int = 0
-    """Run each clip's first this many captions (0: all)."""
-    max_length_s: float = 10.0
-    """An episode lasts its clip's duration, at most this long."""
-    seeds: int = 1
-    perturbed: bool = False
-    """Apply the suite's ``[perturbations]`` (else none)."""
-
-
-@dataclass(frozen=True)
-class InterpolationCfg:
-    """``[interpolation]``: blends between two commands in latent and in text-embedding space."""
-
-    command_a: str = "a man walks forward briskly"
-    command_b: str = "a person shuffles from left to right, then shuffles back to the left"
-    alphas: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
-    start_clip: str = ""
-    """Clip whose first frame is the start pose ("": the first clip)."""
-    length_s: float = 4.0
-    seeds: int = 1
-    perturbed: bool = False
-    family_a: str = ""
-    """Command family of ``command_a`` for the alpha = 0 episodes' command fidelity ("": inferred from the text)."""
-    family_b: str = ""
-    """Command family of ``command_b`` (alpha = 1)."""
-
-
-@dataclass(frozen=True)
-class LatentCfg:
-    """``[latent]``: CVAE latent means collected per command, with category and mirror structure."""
-
-    commands: tuple[tuple[str, str], ...] = ()
-    """``[category, text]`` rows."""
-    mirrors: tuple[tuple[str, str], ...] = ()
-    """``[text, mirror text]`` pairs (both must be among ``commands``)."""
-    start_clip: str = ""
-    length_s: float = 3.0
-    seeds: int = 2
-    standing_s: float = 0.5
-    """Initial phase treated as standing."""
-    neighbors: int = 5
-    """k of the k-NN category classifier."""
-    perturbed: bool = False
-
-
-@dataclass(frozen=True)
-class TransitionsCfg:
-    """``[transitions]``: command sequences without reset."""
-
-    sequences: tuple[tuple[str, ...], ...] = ()
-    """Each a list of commands, held ``hold_s`` each."""
-    hold_s: float = 3.0
-    window_s: float = 0.5
-    """Half-width of the window around a switch."""
-    start_clip: str = ""
-    seeds: int = 1
-    perturbed: bool = False
-    families: tuple[tuple[str, ...], ...] = ()
-    """Command family of every command, one list per sequence ("" or no lists: inferred from the text)."""
-
-
-@dataclass(frozen=True)
-class StabilityCfg:
-    """``[stability]``: survival over long episodes under perturbations."""
-
-    clips: tuple[str, ...] = ()
-    """Clips to run (students follow each clip's first caption); empty: every clip."""
-    length_s: float = 20.0
-    seeds: int = 1
-    perturbed: bool = True
-
-
-GENERALIZATION_CATEGORIES: tuple[str, ...] = ("similar", "moderate", "different")
 
 
 @dataclass(frozen=True)
@@ -374,82 +282,6 @@ _TABLES: dict[str, type] = {"episodes": EpisodesCfg, "perturbations": Perturbati
 _TOP_KEYS: tuple[str, ...] = ("format_version", "name", "description", *_TABLES)
 
 
-def _line_of(text: str, key: str, table: str | None) -> str:
-    """'line N' of ``key = ...`` (inside ``[table]`` when given), or '' when it cannot be found."""
-    current: str | None = None
-    for number, line in enumerate(text.splitlines(), start=1):
-        header = re.match(r"\s*\[\s*([^\]]+?)\s*\]", line)
-        if header:
-            current = header.group(1)
-            if table is None and current == key:
-                return f"line {number}, "
-            continue
-        if current == table and re.match(rf"\s*{re.escape(key)}\s*=", line):
-            return f"line {number}, "
-    return ""
-
-
-def _convert(value: Any, annotation: str, where: str) -> Any:
-    """Check a TOML value against a field's annotation; return it in the dataclass's type."""
-    def fail(expected: str) -> LwbcError:
-        return LwbcError(f"{where} must be {expected}, got {type(value).__name__} {value!r}")
-
-    if annotation == "bool":
-        if not isinstance(value, bool):
-            raise fail("true or false")
-        return value
-    if annotation == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise fail("an integer")
-        return value
-    if annotation == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise fail("a number")
-        return float(value)
-    if annotation == "str":
-        if not isinstance(value, str):
-            raise fail("a string")
-        return value
-    if annotation == "tuple[str, ...]":
-        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise fail("a list of strings")
-        return tuple(value)
-    if annotation == "tuple[float, float]":
-        if (not isinstance(value, list) or len(value) != 2
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-            raise fail("a list of two numbers")
-        return (float(value[0]), float(value[1]))
-    if annotation == "tuple[float, ...]":
-        if not isinstance(value, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                  for v in value):
-            raise fail("a list of numbers")
-        return tuple(float(v) for v in value)
-    rows = re.fullmatch(r"tuple\[tuple\[(str(?:, str)*)(, \.\.\.)?\], \.\.\.\]", annotation)
-    if rows:
-        width = None if rows.group(2) else rows.group(1).count("str")
-        shape = "lists of strings" if width is None else f"lists of {width} strings"
-        if not isinstance(value, list) or not all(
-                isinstance(row, list) and (width is None or len(row) == width) and all(isinstance(v, str) for v in row)
-                for row in value):
-            raise fail(f"a list of {shape}")
-        return tuple(tuple(row) for row in value)
-    raise AssertionError(f"no converter for {annotation}")  # a schema field without a converter
-
-
-def _table(cls: type, data: Any, table: str, path: str, text: str) -> Any:
-    if not isinstance(data, dict):
-        raise LwbcError(f"{path}: {_line_of(text, table, None)}'{table}' must be a table ([{table}])")
-    allowed = [f.name for f in fields(cls)]
-    kw = {}
-    for key, value in data.items():
-        if key not in allowed:
-            raise LwbcError(f"{path}: {_line_of(text, key, table)}unknown key '{key}' in [{table}]; "
-                            f"allowed keys: {', '.join(allowed)}")
-        annotation = next(f.type for f in fields(cls) if f.name == key)
-        kw[key] = _convert(value, str(annotation), f"{path}: {_line_of(text, key, table)}[{table}] {key}")
-    return cls(**kw)
-
-
 def parse_suite(text: str, path: str = "<suite>") -> SuiteCfg:
     """Parse and validate suite TOML ``text``; errors name ``path``."""
     try:
@@ -458,20 +290,20 @@ def parse_suite(text: str, path: str = "<suite>") -> SuiteCfg:
         raise LwbcError(f"{path}: not valid TOML ({err})") from err
     for key in data:
         if key not in _TOP_KEYS:
-            raise LwbcError(f"{path}: {_line_of(text, key, None) or _line_of(text, key, '')}unknown top-level "
+            raise LwbcError(f"{path}: {line_of(text, key, None) or line_of(text, key, '')}unknown top-level "
                             f"key '{key}'; allowed keys: {', '.join(_TOP_KEYS)}")
     for key in ("format_version", "name"):
         if key not in data:
             raise LwbcError(f"{path}: missing required key '{key}'")
     kw: dict[str, Any] = {
-        "format_version": _convert(data["format_version"], "int", f"{path}: format_version"),
-        "name": _convert(data["name"], "str", f"{path}: name"),
-        "description": _convert(data.get("description", ""), "str", f"{path}: description"),
+        "format_version": convert_value(data["format_version"], "int", f"{path}: format_version"),
+        "name": convert_value(data["name"], "str", f"{path}: name"),
+        "description": convert_value(data.get("description", ""), "str", f"{path}: description"),
         "source_path": path,
     }
     for table, cls in _TABLES.items():
         if table in data:
-            kw[table] = _table(cls, data[table], table, path, text)
+            kw[table] = read_table(cls, data[table], table, path, text)
     return SuiteCfg(**kw)
 
 
