@@ -1,14 +1,38 @@
 """Where a run folder keeps its training states: ``checkpoints/train_NNNNNN.pt`` and a
-``checkpoints/latest.txt`` marker naming the newest (written by the teacher and student trainers)."""
+``checkpoints/latest.txt`` marker naming the newest. The teacher and student trainers write them
+here (:func:`write_state`: atomic, then the marker, then the oldest beyond ``keep`` removed)."""
 
 from __future__ import annotations
 
+import os
 import zipfile
 from pathlib import Path
+from typing import Any
 
 from lwbc.errors import LwbcError
 
 LATEST_MARKER = "latest.txt"
+
+
+def state_path(run_dir: str | Path, iteration: int) -> Path:
+    """Where the training state of an iteration is written."""
+    return Path(run_dir) / "checkpoints" / f"train_{iteration:06d}.pt"
+
+
+def write_state(path: Path, state: dict[str, Any], keep: int) -> Path:
+    """Write ``state`` (tensors and JSON strings: ``torch.load(weights_only=True)`` reads it) to
+    ``path`` atomically (a temporary file beside it replaces it), point the latest marker at it
+    and remove all but the newest ``keep`` states of the folder."""
+    import torch
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    (path.parent / LATEST_MARKER).write_text(path.name + "\n")
+    for old in sorted(path.parent.glob("train_*.pt"))[:-keep]:
+        old.unlink()
+    return path
 
 
 def latest_state(run_dir: str | Path) -> Path | None:

@@ -65,7 +65,7 @@ from lwbc.sim.observations import HistoryBuffer
 from lwbc.text.encoders import TextEncoder
 from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker
-from lwbc.train.states import LATEST_MARKER, latest_state
+from lwbc.train.states import latest_state, state_path, write_state
 from lwbc.tasks.tracking import TaskCfg, TrackingTask, make_task_cfg
 
 log = logging.getLogger(__name__)
@@ -356,7 +356,7 @@ class StudentTrainer:
     # -- checkpoints -------------------------------------------------------------------------
     def checkpoint_path(self, iteration: int) -> Path:
         """Where the training state of an iteration is written."""
-        return self.out_dir / "checkpoints" / f"train_{iteration:06d}.pt"
+        return state_path(self.out_dir, iteration)
 
     def latest_checkpoint(self) -> Path | None:
         """The newest training state in ``out_dir``, if any."""
@@ -380,15 +380,7 @@ class StudentTrainer:
             "teacher_digest": self.teacher_digest, "motions": self.motions_id,
             "history_json": json.dumps(self.log_history),
         }
-        path = self.checkpoint_path(self.iteration)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, path)
-        (path.parent / LATEST_MARKER).write_text(path.name + "\n")
-        for old in sorted(path.parent.glob("train_*.pt"))[:-self.cfg.keep_checkpoints]:
-            old.unlink()
-        return path
+        return write_state(self.checkpoint_path(self.iteration), state, self.cfg.keep_checkpoints)
 
     def load(self, path: str | os.PathLike[str]) -> None:
         """Restore a training state written by :meth:`save` (same options, encoder and teacher)."""

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import sys
 import time
 from contextlib import redirect_stdout
@@ -32,7 +31,7 @@ import numpy as np
 import torch
 from lwbc.errors import LwbcError, short_reason
 from lwbc.train import distributed
-from lwbc.train.states import LATEST_MARKER, latest_state
+from lwbc.train.states import latest_state, state_path, write_state
 from lwbc.tasks.tracking import TaskCfg, TrackingTask, make_task_cfg
 from lwbc.train.vecenv import TrackingVecEnv
 
@@ -212,7 +211,7 @@ def standard_tags(alg: object, logs: dict[str, list[float]], fps: float, task: T
 class TeacherTrainer:
     """Builds the task, the rsl-rl runner and drives training with checkpoints."""
 
-    keep_states = 3
+    keep_checkpoints = 3
     """Training states kept on disk (each ~9 MB); older ones are deleted after a save."""
 
     def __init__(self, cfg: TeacherTrainCfg, clips: list, out_dir: str | Path, motions_id: str) -> None:
@@ -236,7 +235,7 @@ class TeacherTrainer:
     # -- checkpoints -------------------------------------------------------------------------
     def checkpoint_path(self, iteration: int) -> Path:
         """Where the training state of an iteration is written."""
-        return self.out_dir / "checkpoints" / f"train_{iteration:06d}.pt"
+        return state_path(self.out_dir, iteration)
 
     def save(self) -> Path:
         """Write the full training state (exact resume) and update ``latest``.
@@ -258,14 +257,7 @@ class TeacherTrainer:
             "history_json": json.dumps(self.history), "parents_json": json.dumps(self.parents),
             "world_size": self.dist.world_size, "ranks": ranks[1:],
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, path)
-        (path.parent / LATEST_MARKER).write_text(path.name + "\n")
-        for old in sorted(path.parent.glob("train_*.pt"))[:-self.keep_states]:
-            old.unlink()
-        return path
+        return write_state(path, state, self.keep_checkpoints)
 
     @staticmethod
     def _read_state(path: Path) -> dict:

@@ -66,7 +66,7 @@ def test_exported_teacher_checkpoint_reproduces_the_actor(tiny_clips, tmp_path) 
 def test_only_the_newest_training_states_are_kept(tiny_clips, tmp_path) -> None:
     """A long run does not fill the disk: older training states are pruned after each save."""
     trainer = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "run", "tiny")
-    trainer.keep_states = 2
+    trainer.keep_checkpoints = 2
     trainer.train(8, progress=False)  # saves at 2, 4, 6, 8
     trainer.close()
     names = sorted(p.name for p in (tmp_path / "run" / "checkpoints").glob("train_*.pt"))
