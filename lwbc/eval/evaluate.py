@@ -199,6 +199,24 @@ def robot_identity(mjcf: str | None) -> dict[str, Any]:
             "physics_hz": round(1.0 / float(model.opt.timestep), 6), "total_mass_kg": round(float(model.body_mass.sum()), 4)}
 
 
+def build_summary(cfg: SuiteCfg, identity: dict[str, Any], policies: list[EvalPolicy], motions_id: str,
+                  robot: dict[str, Any], num_episodes: int, rows: pd.DataFrame) -> dict[str, Any]:
+    """The ``summary.json`` of a finished run: what ran (suite, policies, motions, robot, seeds,
+    bootstrap settings, package versions) and :func:`summarise` of its rows."""
+    return {"format_version": SUMMARY_FORMAT_VERSION,
+            "suite": {"name": cfg.name, "path": cfg.source_path, "sha256": identity["suite_sha256"],
+                      "config": asdict(cfg)},
+            "policies": [{"name": p.name, "kind": p.kind, "source": p.source, "sha256": p.sha256,
+                          "text_encoder": p.text_encoder} for p in policies],
+            "motions": motions_id, "robot": robot,
+            "seeds": {"seeds": cfg.episodes.seeds, "base_seed": cfg.episodes.base_seed,
+                      "bootstrap_seed": BOOTSTRAP_SEED},
+            "bootstrap": {"resamples": NUM_RESAMPLES, "confidence": CONFIDENCE, "unit": "episode"},
+            "package_versions": package_versions(),
+            "episodes_per_policy": num_episodes,
+            **summarise(rows, policies)}
+
+
 def evaluate_suite(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
                    motions: str = "builtin", resume: bool = False, threads: int = 0,
                    finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
@@ -214,7 +232,11 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
 
     ``finish`` runs on the written folder before the result is returned (the command line builds
-    ``report.md`` with it, a later stage than this one); what it returns joins the result."""
+    ``report.md`` with it, a later stage than this one); what it returns joins the result.
+
+    Longer than 80 lines on purpose: the checks run in the order a user's mistakes are reported,
+    every cheap one (suite, policy paths, commands, outputs, Ray address, clips) before any policy
+    loads or any file is written; split up, that order would be spread over several functions."""
     from lwbc.eval.planning import plan_episodes
     from lwbc.eval.runner import run_suite
     from lwbc.robot.g1 import make_g1_cfg
@@ -281,18 +303,7 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     finally:
         if executor is not None:
             executor.close()
-    summary = {"format_version": SUMMARY_FORMAT_VERSION,
-               "suite": {"name": cfg.name, "path": cfg.source_path, "sha256": identity["suite_sha256"],
-                         "config": asdict(cfg)},
-               "policies": [{"name": p.name, "kind": p.kind, "source": p.source, "sha256": p.sha256,
-                             "text_encoder": p.text_encoder} for p in loaded],
-               "motions": motions_id, "robot": robot,
-               "seeds": {"seeds": cfg.episodes.seeds, "base_seed": cfg.episodes.base_seed,
-                         "bootstrap_seed": BOOTSTRAP_SEED},
-               "bootstrap": {"resamples": NUM_RESAMPLES, "confidence": CONFIDENCE, "unit": "episode"},
-               "package_versions": package_versions(),
-               "episodes_per_policy": num_episodes,
-               **summarise(rows, loaded)}
+    summary = build_summary(cfg, identity, loaded, motions_id, robot, num_episodes, rows)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes, "robot": robot,
               "policies": _headline(summary)}
@@ -304,4 +315,4 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
 
 
 __all__ = ["SUMMARY_FORMAT_VERSION", "read_commands_file", "failure_counts", "summarise", "check_policy_spec",
-           "robot_identity", "evaluate_suite"]
+           "robot_identity", "build_summary", "evaluate_suite"]

@@ -183,6 +183,11 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
          metadata: Mapping[str, str] | None, checkpoint: str | os.PathLike[str] | None,
          suite: str, fidelity: bool, reference_clips: list | None,
          progress: PlanProgress | None = None) -> RolloutResult:
+    """The control loop of :func:`run_plan` on an open simulator: step, record, summarise.
+
+    Longer than 80 lines on purpose: one pass over the plan whose per-step order (command switch,
+    text refresh, policy, simulator, recording) is the rollout's definition; split, that order
+    would be spread over functions sharing a dozen arrays."""
     dt = sim.dt_s
     stride = 1.0 / (text_rate_hz * dt)
     if not (text_rate_hz > 0 and stride >= 1 and abs(stride - round(stride)) < 1e-6):

@@ -47,7 +47,10 @@ def _add_visuals(body: mujoco.MjsBody, child_offsets: list[np.ndarray], name: st
 
 
 def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
-    """Build the G1 as an ``MjSpec`` (floor, robot, actuators, keypoint sites, home keyframe)."""
+    """Build the G1 as an ``MjSpec`` (floor, robot, actuators, keypoint sites, home keyframe).
+
+    Longer than 80 lines on purpose: it reads top to bottom as the model file would (world,
+    bodies in tree order with their joints and geoms, sites, cameras, actuators, keyframe)."""
     cfg = cfg or G1Cfg()
     spec = mujoco.MjSpec()
     spec.modelname = f"unitree_g1_{cfg.num_dof}dof"
