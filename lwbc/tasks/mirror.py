@@ -14,12 +14,23 @@ import numpy as np
 
 from lwbc.robot.g1_table import BODIES
 from lwbc.robot.joints import (
-    AXIAL_SIGN, JOINT_NAMES_27, KEYPOINT_NAMES, LOCKED_FOR_27, POLAR_SIGN, UPPER_BODY_COMMAND_JOINTS,
-    joint_mirror_map, name_mirror_perm,
+    AXIAL_SIGN,
+    JOINT_NAMES_27,
+    KEYPOINT_NAMES,
+    LOCKED_FOR_27,
+    POLAR_SIGN,
+    UPPER_BODY_COMMAND_JOINTS,
+    joint_mirror_map,
+    name_mirror_perm,
 )
 from lwbc.sim.layout import (
-    NUM_FUTURE_FRAMES, PRIVILEGED_LAYOUT, PROPRIO_LAYOUT, REFERENCE_LAYOUT, TEACHER_REFERENCE_LAYOUTS,
-    TEACHER_STATE_LAYOUT, Layout,
+    NUM_FUTURE_FRAMES,
+    PRIVILEGED_LAYOUT,
+    PROPRIO_LAYOUT,
+    REFERENCE_LAYOUT,
+    TEACHER_REFERENCE_LAYOUTS,
+    TEACHER_STATE_LAYOUT,
+    Layout,
 )
 
 # The 28 links of the 27-DoF model: the locked waist links are fused into waist_yaw_link.

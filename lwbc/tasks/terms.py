@@ -21,8 +21,7 @@ import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
 from lwbc.math import quat_to_rotmat, yaw_of_rotmat
-from lwbc.tasks import rewards
-from lwbc.tasks import tracker_rewards
+from lwbc.tasks import rewards, tracker_rewards
 
 FOOT_KEYPOINTS = slice(5, 7)
 """Left and right foot in the keypoint order (torso, elbows, hands, feet)."""

@@ -50,96 +50,36 @@ import json
 import logging
 import os
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from lwbc.errors import LwbcError, choices_message
+from lwbc.errors import LwbcError
 from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
 from lwbc.policies.loading import build_module
-from lwbc.policies.students import PRESET_NAMES, STUDENT_ARCHS, CvaeStudent, kl_divergence, make_student, make_student_cfg
+from lwbc.policies.students import (
+    CvaeStudent,
+    kl_divergence,
+    make_student,
+    make_student_cfg,
+)
 from lwbc.sim.observations import HistoryBuffer
+from lwbc.tasks.tracking import TaskCfg, TrackingTask
 from lwbc.text.encoders import TextEncoder
-from lwbc.train.buffer import DEFAULT_MAX_BYTES, ExperienceBuffer, FieldSpec
+from lwbc.train.buffer import ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker
 from lwbc.train.states import latest_state, state_path, write_state
-from lwbc.tasks.tracking import TaskCfg, TrackingTask, make_task_cfg
+from lwbc.train.student_cfg import (  # noqa: F401 (named here too)
+    TRAIN_STATE_FORMAT,
+    TRAIN_STATE_VERSION,
+    StudentTrainCfg,
+    cfg_to_json,
+    make_student_train_cfg,
+)
 
 log = logging.getLogger(__name__)
-
-TRAIN_STATE_VERSION = 1
-TRAIN_STATE_FORMAT = "lwbc-student-train"
-
-
-@dataclass(frozen=True)
-class StudentTrainCfg:
-    """DAgger settings (defaults sized for a CPU; the paper's values are noted)."""
-
-    task: TaskCfg = field(default_factory=make_task_cfg)
-    arch: str = "cvae"
-    preset: str = "compact"
-    steps_per_iteration: int = 24
-    """Control steps per world collected per iteration."""
-    buffer_capacity: int = 16384
-    """Rows of the FIFO buffer (paper: 1024 x 512)."""
-    max_buffer_bytes: int = DEFAULT_MAX_BYTES
-    batch_size: int = 1024
-    """Rows per gradient step (paper: 1024 x 64)."""
-    learning_rate: float = 3e-4
-    """Adam step size (paper: 1e-5 at its 64x larger batches)."""
-    epochs_per_iteration: int = 1
-    lambda_kl: float = 1e-3
-    """Weight of the KL term (CVAE only)."""
-    max_grad_norm: float = 1.0
-    relative_tracking: bool = True
-    relative_window_s: float = 1.0
-    """The paper's dt of the relative-tracking objective."""
-    relative_every_step: bool = True
-    beta_start: float = 0.0
-    """Probability that the teacher acts, at iteration 0 (0: student only, as in the paper)."""
-    beta_iterations: int = 0
-    """Iterations over which beta decays linearly to 0."""
-    save_interval: int = 25
-    keep_checkpoints: int = 2
-    torch_threads: int = 1
-    """Threads for torch (0: every core). One by default: the per-step student and teacher passes
-    are tiny, and on the shared 2-core machine (simulator threads, other jobs) a second torch
-    thread made a 64-world iteration about 5x slower, not faster."""
-
-    def __post_init__(self) -> None:
-        if self.arch not in STUDENT_ARCHS:
-            raise LwbcError(choices_message("student arch", self.arch, STUDENT_ARCHS))
-        if self.preset not in PRESET_NAMES:
-            raise LwbcError(choices_message("width preset", self.preset, PRESET_NAMES))
-        for name in ("steps_per_iteration", "buffer_capacity", "batch_size", "epochs_per_iteration",
-                     "save_interval", "keep_checkpoints"):
-            if getattr(self, name) < 1:
-                raise LwbcError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.learning_rate <= 0 or self.lambda_kl < 0 or self.relative_window_s <= 0:
-            raise LwbcError("learning_rate and relative_window_s must be positive and lambda_kl non-negative")
-        if not 0.0 <= self.beta_start <= 1.0 or (self.beta_start > 0 and self.beta_iterations < 1):
-            raise LwbcError(f"beta_start must be in [0, 1] (got {self.beta_start}) and, when positive, "
-                            f"needs beta_iterations >= 1 (got {self.beta_iterations})")
-
-
-def make_student_train_cfg(arch: str = "cvae", preset: str = "compact", num_envs: int = 64, seed: int = 0,
-                           randomize: bool = True, action_scale_rad: float = 0.25,
-                           teacher_task: dict[str, Any] | None = None, **overrides: Any) -> StudentTrainCfg:
-    """DAgger configuration; ``action_scale_rad`` must be the teacher's residual scale, and
-    ``teacher_task`` the task settings its contract fixes (``task_overrides_for_contract``)."""
-    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize, action_scale_rad=action_scale_rad,
-                         **(teacher_task or {}))
-    return StudentTrainCfg(task=task, arch=arch, preset=preset, **overrides)
-
-
-def cfg_to_json(cfg: StudentTrainCfg) -> dict[str, Any]:
-    """JSON-ready view of the configuration (stored in checkpoints, compared on resume)."""
-    d = asdict(cfg)
-    d["task"]["randomization"]["terms"] = sorted(d["task"]["randomization"]["terms"])
-    return json.loads(json.dumps(d, default=list))
 
 
 def load_teacher(path: str | os.PathLike[str], action_scale_rad: float,
@@ -400,7 +340,7 @@ class StudentTrainer:
         if state["teacher_digest"] != self.teacher_digest:
             raise LwbcError(f"{path}: the run distils another teacher checkpoint than {self.teacher_path}; "
                             "resume with the same --teacher file")
-        from lwbc.train.teacher import upgrade_config
+        from lwbc.train.teacher_cfg import upgrade_config
 
         saved = upgrade_config(json.loads(state["config_json"]), cfg_to_json(StudentTrainCfg()))
         if saved != cfg_to_json(self.cfg):
