@@ -91,7 +91,7 @@ def header_section(result: ResultFolder) -> list[str]:
     date = result.summary.get("created") or result.summary.get("date")
     if not date:
         stamp = (result.path / "summary.json").stat().st_mtime
-        date = dt.datetime.fromtimestamp(stamp, dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC") + " (file time)"
+        date = dt.datetime.fromtimestamp(stamp, dt.UTC).strftime("%Y-%m-%d %H:%M UTC") + " (file time)"
     lines = [f"# Evaluation report: suite `{result.suite_name}`", "",
              f"- suite file: {display_suite(suite.get('path'))} (sha256 `{str(suite.get('sha256', ''))[:16]}`)",
              f"- date: {date}", f"- motions: `{result.summary.get('motions', '?')}`",
@@ -178,6 +178,10 @@ def paper_tables_section(result: ResultFolder) -> list[str]:
     return lines
 
 
+def _three_digits(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
 def latent_section(result: ResultFolder) -> list[str]:
     """Latent-structure numbers and the t-SNE figure per CVAE policy with ``latents.npz``."""
     from lwbc.analysis.plots import plot_tsne
@@ -195,10 +199,9 @@ def latent_section(result: ResultFolder) -> list[str]:
         png = plot_tsne(embed_latents(latents.mu[keep]), latents.command_index[keep], latents.commands,
                         latents.categories, latents.mirror_of, result.path / f"tsne_{path.parent.name}.png",
                         title=f"t-SNE of {name}'s latent means")
-        fmt = (lambda v: "n/a" if v is None else f"{v:.3f}")
         lines += [f"### {name}", "", f"- points: {stats['points']} over {stats['commands']} commands, categories "
-                  f"{', '.join(stats['categories'])}", f"- silhouette by category: {fmt(stats['silhouette'])}",
-                  f"- standing-phase spread ratio (first {STANDING_S} s vs the rest; < 1: a shared standing region): {fmt(stats['standing_spread_ratio'])}", ""]
+                  f"{', '.join(stats['categories'])}", f"- silhouette by category: {_three_digits(stats['silhouette'])}",
+                  f"- standing-phase spread ratio (first {STANDING_S} s vs the rest; < 1: a shared standing region): {_three_digits(stats['standing_spread_ratio'])}", ""]
         if stats["mirror_pairs"]:
             lines += [markdown_table(pd.DataFrame(stats["mirror_pairs"]).round(3)), ""]
         lines += [f"![t-SNE {name}]({png.name})", ""]
@@ -290,7 +293,7 @@ def transitions_section(result: ResultFolder) -> list[str]:
                           "peak_jerk_steady_m_per_s3": peak(jerk[s], ~near & alive),
                           "peak_action_rate_switch_rad_per_s": peak(rate[s], near & alive),
                           "peak_action_rate_steady_rad_per_s": peak(rate[s], ~near & alive),
-                          "fell": "yes, at %.2f s" % t[np.argmax(fallen[s])] if fallen[s].any() else "no"})
+                          "fell": f"yes, at {t[np.argmax(fallen[s])]:.2f} s" if fallen[s].any() else "no"})
         png = plot_transitions(t, idx, jerk, rate, fallen, sequences, result.path / f"transitions_{path.parent.name}.png")
         lines += [f"### {name}", "", f"Switch: within {TRANSITION_WINDOW_S} s of a command change; steady: the "
                   "rest (both before any fall).", "", markdown_table(pd.DataFrame(table)), "",

@@ -97,7 +97,7 @@ def run_interpolation(cfg: InterpolationCfg, clips: list, policy: EvalPolicy, se
                 controller = adapter.latent_blend_controller(ea, eb, plan_alpha)
             else:
                 mixed = blend_embeddings(ea, eb, plan_alpha)
-                controller = adapter.text_controller(lambda t: mixed)
+                controller = adapter.text_controller(lambda t, mixed=mixed: mixed)
             traces[method] = rollout(task, controller, steps_for(cfg.length_s, task.dt_s))
         finally:
             task.close()

@@ -182,7 +182,7 @@ class BodyInputs:
     hand_rel_c: np.ndarray
     elbow_pole_c: np.ndarray
 
-    def resample(self, t_s: np.ndarray) -> "BodyInputs":
+    def resample(self, t_s: np.ndarray) -> BodyInputs:
         """Linearly interpolate every input onto ``t_s`` (inside the original time span)."""
         vals = {f.name: interp1d(self.t_s, getattr(self, f.name), axis=0, assume_sorted=True)(t_s)
                 for f in fields(self) if f.name != "t_s"}

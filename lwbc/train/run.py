@@ -95,7 +95,7 @@ def resolve_motions(motions: str) -> tuple[list, str]:
             if not folder.is_dir():
                 raise LwbcError(f"{part}: no such BVH folder")
             path = _build_cached(bvh_library_path(folder), f"the BVH clips of {folder}",
-                                 lambda: _bvh_folder_motions(folder))
+                                 lambda folder=folder: _bvh_folder_motions(folder))
             ident = f"bvh:{folder.name}"
         else:
             path, ident = Path(part), part

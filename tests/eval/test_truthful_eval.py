@@ -111,7 +111,7 @@ def test_do_nothing_pd_controller_is_not_a_standing_robot(builtin_clips) -> None
 def test_kinematic_playback_succeeds_on_every_clip_within_5_mm(builtin_clips, kinematic_tracking) -> None:
     """State set to the reference every step: every built-in clip succeeds with keypoint error < 5 mm."""
     assert set(kinematic_tracking) == {c.name for c in builtin_clips}
-    for clip, (steps, failure, m) in kinematic_tracking.items():
+    for clip, (_steps, failure, m) in kinematic_tracking.items():
         assert not failure and m["success"] == 1.0, (clip, failure)
         assert m["keypoint_error_max_mm"] < 5.0 and m["root_yaw_error_max_deg"] < 0.1, clip
 
