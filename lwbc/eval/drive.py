@@ -145,7 +145,7 @@ def policy_controller(policy: EvalPolicy, task: TrackingTask, commands: list[str
 class StudentAdapter:
     """Drives a student with per-world text embeddings that may change or blend over time.
 
-    The CVAE latent blend needs the module's ``encode_mean`` / ``decode`` (torch checkpoints);
+    The CVAE latent blend is the torch student's :meth:`~lwbc.policies.students.StudentPolicy.act_latent_blend`;
     :attr:`can_blend_latent` is False for MLP students and ONNX exports.
     """
 
@@ -155,9 +155,8 @@ class StudentAdapter:
                             f"(cvae or mlp), got a {policy.kind} policy")
         self.eval_policy = policy
         self.policy = policy.policy
-        self.module = getattr(self.policy, "module", None)
         self.is_cvae = policy.kind == "cvae"
-        self.can_blend_latent = self.is_cvae and self.module is not None and hasattr(self.module, "encode_mean")
+        self.can_blend_latent = self.is_cvae and hasattr(self.policy, "act_latent_blend")
 
     def encode(self, texts: list[str]) -> np.ndarray:
         """(K, D) float32 embeddings of ``texts``."""
@@ -178,22 +177,11 @@ class StudentAdapter:
         """Controller decoding z = (1 - alpha) mu(history, a) + alpha mu(history, b) per world."""
         if not self.can_blend_latent:
             raise LwbcError(f"{self.eval_policy.source}: latent blending needs a torch CVAE student")
-        import torch
-
         self.policy.reset(None)
-        module, history = self.module, self.policy.history
-        w = torch.from_numpy(np.asarray(alpha, np.float32).reshape(-1, 1))
-        ea, eb = torch.from_numpy(np.ascontiguousarray(emb_a, np.float32)), torch.from_numpy(
-            np.ascontiguousarray(emb_b, np.float32))
 
         def control(step: int, task: TrackingTask) -> tuple[np.ndarray, np.ndarray | None]:
-            proprio = np.ascontiguousarray(task.sim.proprio_obs(), np.float32)
-            history.push(proprio)
-            with torch.inference_mode():
-                h = torch.from_numpy(history.array)
-                z = (1.0 - w) * module.encode_mean(h, ea) + w * module.encode_mean(h, eb)
-                raw = module.decode(z, torch.from_numpy(proprio)).numpy()
-            return np.asarray(self.policy.contract.to_targets(raw), np.float64), z.numpy()
+            targets, z = self.policy.act_latent_blend(task.sim.proprio_obs(), emb_a, emb_b, alpha)
+            return np.asarray(targets, np.float64), z
 
         return control
 

@@ -328,6 +328,24 @@ class StudentPolicy(StudentPolicyBase):
             self._mu = self._mu_text = None
 
     @torch.inference_mode()
+    def act_latent_blend(self, proprio: np.ndarray, emb_a: np.ndarray, emb_b: np.ndarray,
+                         alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """CVAE: joint targets decoded from z = (1 - alpha) mu(history, a) + alpha mu(history, b) per
+        world (the latent interpolation experiment), the history advanced as :meth:`act` does;
+        returns (targets (N, 27), z (N, latent))."""
+        if not isinstance(self.module, CvaeStudent):
+            raise LwbcError(f"{self.kind} policy: latent blending needs a CVAE student")
+        proprio = np.ascontiguousarray(proprio, np.float32)
+        self.history.push(proprio)
+        w = torch.from_numpy(np.asarray(alpha, np.float32).reshape(-1, 1))
+        h = torch.from_numpy(self.history.array)
+        mu_a = self.module.encode_mean(h, torch.from_numpy(np.ascontiguousarray(emb_a, np.float32)))
+        mu_b = self.module.encode_mean(h, torch.from_numpy(np.ascontiguousarray(emb_b, np.float32)))
+        z = (1.0 - w) * mu_a + w * mu_b
+        raw = self.module.decode(z, torch.from_numpy(proprio)).numpy()
+        return self.contract.to_targets(raw), z.numpy()
+
+    @torch.inference_mode()
     def _infer(self, history: np.ndarray, text_emb: np.ndarray, proprio: np.ndarray,
                changed: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         obs_t = torch.from_numpy(proprio)
