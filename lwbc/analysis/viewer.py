@@ -130,7 +130,8 @@ def view_rollout(path: str, host: str = "127.0.0.1", port: int = 8080, serve_s: 
                  start_s: float = 0.0) -> dict[str, Any]:
     """Serve the viewer for a recorded rollout until interrupted (or for ``serve_s`` seconds), the timeline at
     ``start_s``."""
-    from lwbc.analysis.replay import build_replay_model, read_rollout, robot_keypoints
+    from lwbc.analysis.replay import build_replay_model, robot_keypoints
+    from lwbc.eval.recording import read_rollout
 
     rollout = read_rollout(path)
     model = build_replay_model(rollout)

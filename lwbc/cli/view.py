@@ -40,7 +40,7 @@ def run_view(path: str | None = None, policy: str | None = None, text: str | Non
     from lwbc.analysis.viewer import check_port_free, view_live, view_rollout
 
     if path is not None:
-        from lwbc.analysis.replay import read_rollout
+        from lwbc.eval.recording import read_rollout
 
         read_rollout(path)  # a missing or foreign file fails before a server starts
         check_port_free(host, port)

@@ -132,7 +132,8 @@ def test_joint_channels_match_the_lwbc_channels(run_file: SimpleNamespace) -> No
 
 def test_version_1_files_still_replay() -> None:
     """A file written by the previous format (no Foxglove scene, joints or log) is still read and summarised."""
-    from lwbc.analysis.replay import read_rollout, summarize_rollout
+    from lwbc.analysis.replay import summarize_rollout
+    from lwbc.eval.recording import read_rollout
 
     rollout = read_rollout(V1_FILE)
     assert rollout.records["lwbc"]["format_version"] == "1" and rollout.qpos.shape == (10, 34)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lwbc.analysis.replay import read_rollout
+from lwbc.eval.recording import read_rollout
 from lwbc.errors import LwbcError
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg

@@ -29,7 +29,7 @@ mcap = true
 def test_eval_on_variant_names_the_model(tmp_path: Path, library_path: Path, teacher_ckpt: Path,
                                          capsys: pytest.CaptureFixture) -> None:
     """The run uses the variant (its mass in the result) and records path and SHA-256 in summary.json and MCAP."""
-    from lwbc.analysis.replay import read_rollout
+    from lwbc.eval.recording import read_rollout
 
     variant = tmp_path / "variant.xml"
     write_variant_mjcf(variant)

@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
-from lwbc.analysis.replay import read_rollout
+from lwbc.eval.recording import read_rollout
 from lwbc.cli.eval import run_eval
 from lwbc.eval.policies import load_eval_policy
 from lwbc.eval.runner import episode_mcap_path, plan_episodes, run_batch

@@ -161,7 +161,7 @@ def test_bvh_parser_on_mutated_mocap(positions, tokens) -> None:
 @FUZZ
 @given(st.binary(max_size=600))
 def test_mcap_reader_on_arbitrary_bytes(data: bytes) -> None:
-    from lwbc.analysis.replay import read_rollout
+    from lwbc.eval.recording import read_rollout
 
     path = _write(b"\x89MCAP0\r\n" + data if data[:1] == b"\x00" else data, ".mcap")
     try:
