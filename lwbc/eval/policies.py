@@ -257,24 +257,28 @@ def load_eval_policy(spec: str) -> EvalPolicy:
         if spec not in classes:
             raise LwbcError(choices_message("test policy", spec, TEST_POLICIES))
         return classes[spec](spec, spec, None)
+    state = None
     if spec.endswith(".onnx"):
         from lwbc.policies.onnx_runtime import read_onnx_meta
 
         meta = read_onnx_meta(spec)
         path = Path(spec)
-    else:
+    else:  # read once: the metadata is checked here and the same weights are loaded below
         path = resolve_checkpoint(spec)
-        meta, _ = read_checkpoint(path)
+        meta, state = read_checkpoint(path)
     if meta.get("kind") not in KINDS:
         raise LwbcError(f"{path}: " + choices_message("policy kind", meta.get("kind"), KINDS))
     check_contract(meta)
-    from lwbc.policies.loading import load_policy  # torch and rsl-rl: only once the file passed its checks
+    from lwbc.policies.loading import load_policy, policy_from_checkpoint  # torch and rsl-rl: only now
+
+    def open_policy(encoder: Any = None) -> Any:
+        return load_policy(path, encoder=encoder) if state is None else policy_from_checkpoint(meta, state, encoder)
 
     name, sha = path.stem, file_sha256(path)
     if meta["kind"] == "teacher":
-        return TeacherEval(load_policy(path), name, str(path), sha)
+        return TeacherEval(open_policy(), name, str(path), sha)
     encoder = encoder_for(meta)
-    return StudentEval(load_policy(path, encoder=encoder), encoder, name, str(path), sha)
+    return StudentEval(open_policy(encoder), encoder, name, str(path), sha)
 
 
 __all__ = ["TEST_POLICIES", "EvalPolicy", "ReferencePolicy", "HomePolicy", "KinematicPolicy", "reference_state",

@@ -47,7 +47,13 @@ def load_policy(path_or_name: str | os.PathLike[str], encoder: TextEncoder | Non
         from lwbc.policies.onnx_runtime import load_onnx_policy
 
         return load_onnx_policy(path_or_name, encoder=encoder)
-    meta, state = read_checkpoint(path_or_name)
+    return policy_from_checkpoint(*read_checkpoint(path_or_name), encoder=encoder)
+
+
+def policy_from_checkpoint(meta: Mapping[str, Any], state: Mapping[str, torch.Tensor],
+                           encoder: TextEncoder | None = None) -> Policy:
+    """The :class:`Policy` of a checkpoint already read (:func:`lwbc.policies.checkpoint.read_checkpoint`),
+    so a caller that checked its metadata does not read the file again."""
     module = build_module(meta, state)
     if meta["kind"] == "teacher":
         from lwbc.policies.teacher import TeacherPolicy
@@ -60,4 +66,4 @@ def load_policy(path_or_name: str | os.PathLike[str], encoder: TextEncoder | Non
     return StudentPolicy(module, meta, encoder=encoder)
 
 
-__all__ = ["build_module", "load_policy"]
+__all__ = ["build_module", "load_policy", "policy_from_checkpoint"]
