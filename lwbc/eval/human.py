@@ -20,6 +20,7 @@ HEADLINE_METRICS: dict[str, tuple[str, ...]] = {
     "tracking": ("success", "motion_quality", "keypoint_error_mm"),
     "stability": ("stability", "success"),
     "generalization": ("success", "motion_quality", "retrieval_accuracy", "command_fidelity"),
+    "commands": ("command_fidelity_pass", "command_fidelity", "motion_quality"),
     "interpolation": ("success", "command_fidelity"),
     "latent": ("silhouette", "knn_accuracy"),
     "transitions": ("success", "jerk_ratio", "command_fidelity"),
