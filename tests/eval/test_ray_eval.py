@@ -2,7 +2,7 @@
 loads the motion library and checkpoints once per worker, and bad input is one error line.
 
 The smoke suite runs on four tiny clips named as the suite expects and a random CVAE with the
-hashing text encoder, with test:stand as a second policy: 2 tracking batches and 6 experiments.
+hashing text encoder, with test:stand as a second policy: 2 tracking batches and 7 experiments (plus stability and commands for test:stand).
 Every Ray cluster here listens on 127.0.0.1 only and is stopped by the test that started it.
 """
 
@@ -96,7 +96,7 @@ def test_a_ray_run_gives_the_local_result_and_each_worker_loads_once(inputs, loc
     ray = _result(done.stdout)["ray"]
     assert ray["address"] == "local" and ray["workers"] == 2 and ray["retries"] == 0
     loads = ray["worker_loads"]
-    assert sum(w["units"] for w in loads) == 8  # 2 tracking batches, 5 CVAE experiments, stability for test:stand
+    assert sum(w["units"] for w in loads) == 10  # 2 tracking batches, 6 CVAE experiments, stability and commands for test:stand
     assert max(w["units"] for w in loads) >= 2
     for worker in loads:
         assert worker["node"] == "127.0.0.1" and worker["motion_library_loads"] == 1
