@@ -20,7 +20,6 @@ can read a library without the building code.
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -159,11 +158,10 @@ def write_motion_library(library: MotionLibrary, path: str | Path) -> Path:
         parts = [np.asarray(getattr(c, key), dtype=np.float32) for c in library.clips]
         width = tuple({"D": library.num_dof, "K": len(library.keypoint_names)}.get(d, d) for d in trailing)
         arrays[key] = np.concatenate(parts, axis=0) if parts else np.zeros((0, *width), np.float32)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
+    from lwbc.outputs import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "wb") as handle:  # a failed write leaves no temporary file
         np.savez(handle, **arrays)
-    os.replace(tmp, path)
     return path
 
 
