@@ -1,1 +1,2 @@
-"""Reading saved artifacts back: rollout replay and summaries (imports nothing heavy by itself)."""
+"""Reports from saved files: report pages, tables, plots, comparisons, t-SNE embedding, replay rendering, web viewer
+(imports nothing heavy by itself)."""

@@ -1,1 +1,2 @@
-"""Evaluation: suite files, per-episode metrics, bootstrap statistics, and the suite runner."""
+"""Evaluation: suite files, the episode loop, the paper experiments, metrics, bootstrap statistics, the result
+folder and rollout recordings."""

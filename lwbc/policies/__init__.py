@@ -1,6 +1,7 @@
-"""Policies: the teacher actor, the CVAE and MLP students, the checkpoint format, ONNX export.
+"""Policies: the observation/action contract, the checkpoint format, the teacher actor, the CVAE and MLP
+students, opening a policy file, ONNX export.
 
-Import the submodules directly (``lwbc.policies.checkpoint``, ``.students``, ``.teacher``,
-``.export``, ``.bench``); this package imports nothing so that ``import lwbc.policies`` stays
-free of torch.
+Import the submodules directly (``lwbc.policies.contract``, ``.checkpoint``, ``.loading``, ``.students``,
+``.teacher``, ``.export``, ``.onnx_runtime``, ``.bench``); this package imports nothing so that
+``import lwbc.policies`` stays free of torch.
 """

@@ -1,4 +1,4 @@
-"""The Unitree G1: parameter table, MjSpec model builder, joint order and mirror map."""
+"""The Unitree G1: parameter table, configuration and PD gains, MjSpec model builder, joint order, external MJCF."""
 
 from lwbc.robot.g1 import G1Cfg, build_g1_model, build_g1_spec, make_g1_cfg
 

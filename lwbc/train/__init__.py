@@ -1,1 +1,1 @@
-"""Training: the motion-tracking task, the rsl-rl adapter, the PPO teacher and the DAgger student."""
+"""Training: the rsl-rl adapter, the PPO teacher, the DAgger student and their training states."""
