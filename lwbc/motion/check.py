@@ -183,18 +183,24 @@ class FeasibilityChecker:
     def _dynamics(self, qpos: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ZMP (T, 2), sole points (T, 2, P, 3) and the vertical floor force as a share of the
         body weight (T,) of every frame."""
+        return self._inverse(qpos, fps)[:3]
+
+    def _inverse(self, qpos: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_dynamics` and the centre of mass (T, 3) of every frame."""
         m, d = self.model, self.data
         qvel, qacc = _differentiate(qpos, fps)
         geoms = np.concatenate(self.foot_geoms)
         num = qpos.shape[0]
         wrench, base_pos, base_rot = np.empty((num, 6)), np.empty((num, 3)), np.empty((num, 3, 3))
         centre, axis = np.empty((num, geoms.size, 3)), np.empty((num, geoms.size, 3))
+        com = np.empty((num, 3))
         for t in range(num):
             d.qpos[:], d.qvel[:], d.qacc[:] = qpos[t], qvel[t], qacc[t]
             mujoco.mj_inverse(m, d)
             wrench[t] = d.qfrc_inverse[:6]
             base_pos[t], base_rot[t] = d.xpos[1], d.xmat[1].reshape(3, 3)
             centre[t], axis[t] = d.geom_xpos[geoms], d.geom_xmat[geoms][:, 2::3]
+            com[t] = d.subtree_com[1]
         torque_w = np.einsum("tij,tj->ti", base_rot, wrench[:, 3:])
         zmp = zmp_from_wrench(wrench[:, :3], torque_w, base_pos)
         size = m.geom_size[geoms]
@@ -203,7 +209,22 @@ class FeasibilityChecker:
         ends[..., 2] -= np.tile(size[:, 0], 2)
         side = np.tile(np.repeat([0, 1], [len(g) for g in self.foot_geoms]), 2)
         weight = float(m.body_subtreemass[1]) * -float(m.opt.gravity[2])
-        return zmp, np.stack([ends[:, side == 0], ends[:, side == 1]], axis=1), wrench[:, 2] / weight
+        soles = np.stack([ends[:, side == 0], ends[:, side == 1]], axis=1)
+        return zmp, soles, wrench[:, 2] / weight, com
+
+    def support(self, qpos: np.ndarray, fps: float) -> dict[str, np.ndarray]:
+        """What the verdict's ZMP rule sees, frame by frame: ``zmp`` (T, 2), ``soles`` (T, 2, P, 3),
+        ``touching`` (T, 2, P) sole points in the support polygon, ``flight`` (T,) frames left out,
+        ``margin_m`` (T,) signed ZMP margin (NaN in flight), ``com_w`` (T, 3) and ``load`` (T,)."""
+        cfg = self.cfg
+        zmp, soles, load, com = self._inverse(qpos, fps)
+        touching = soles[..., 2] < cfg.contact_tol_m
+        flight = ~feet_on_floor(soles[..., 2], fps, cfg) | (load < cfg.unloaded_share)
+        margin = np.full(qpos.shape[0], np.nan)
+        for t in np.nonzero(~flight)[0]:
+            margin[t] = polygon_margin(soles[t][touching[t]][:, :2], zmp[t])
+        return {"zmp": zmp, "soles": soles, "touching": touching, "flight": flight, "margin_m": margin,
+                "com_w": com, "load": load}
 
     def check_clip(self, clip: MotionClip) -> dict:
         """The feasibility report of one clip (see the module notes), with its verdict."""
@@ -216,13 +237,9 @@ class FeasibilityChecker:
         if qpos.shape[1] != self.model.nq:
             raise LwbcError(f"clip {clip.name!r}: {qpos.shape[1] - 7} joints, the checker's G1 has {self.model.nq - 7}")
         qpos[:, 3:7] /= np.linalg.norm(qpos[:, 3:7], axis=1, keepdims=True)
-        zmp, soles, load = self._dynamics(qpos, fps)
-        touching = soles[..., 2] < cfg.contact_tol_m
-        flight = ~feet_on_floor(soles[..., 2], fps, cfg) | (load < cfg.unloaded_share)
-        margin = np.full(clip.num_frames, np.nan)
-        for t in np.nonzero(~flight)[0]:
-            margin[t] = polygon_margin(soles[t][touching[t]][:, :2], zmp[t])
-        supported = margin[~flight]
+        sup = self.support(qpos, fps)
+        soles, flight = sup["soles"], sup["flight"]
+        supported = sup["margin_m"][~flight]
         inside = float(np.mean(supported > 0.0)) if supported.size else 1.0
         # a supported frame whose floor force points down has no ZMP: it counts as outside
         finite = supported[np.isfinite(supported)]

@@ -11,6 +11,8 @@ run's ends fades out; a target that already stands still is left exactly as it i
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from lwbc.motion.procedural import smootherstep
@@ -30,14 +32,32 @@ def lock_stance_feet(xy: np.ndarray, standing: np.ndarray, blend_frames: int = 4
     ``blend_frames`` frames (a quintic ramp), so the result has no jump and a target that already
     stands still is left exactly as it is.
     """
-    out = xy.copy()
-    num = xy.shape[0]
-    for a, b in standing_runs(standing):
-        anchor = np.median(xy[a:b], axis=0)
-        out[a:b] = anchor
+    return pin_runs(xy, standing, blend_frames)
+
+
+def pin_runs(values: np.ndarray, mask: np.ndarray, blend_frames: int = 4,
+             anchor: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """Values (T, D) held at ``anchor(values[run])`` (default: the run's median) over every run of
+    True in ``mask`` (at least 2 frames), the correction fading out over ``blend_frames`` frames on
+    either side (a quintic ramp)."""
+    desired = values.copy()
+    for a, b in standing_runs(mask):
+        desired[a:b] = np.median(values[a:b], axis=0) if anchor is None else np.asarray(anchor(values[a:b]))
+    return blend_runs(values, desired, mask, blend_frames)
+
+
+def blend_runs(values: np.ndarray, desired: np.ndarray, mask: np.ndarray, blend_frames: int = 4,
+               min_frames: int = 2) -> np.ndarray:
+    """Values (T, D) replaced by ``desired`` over every run of True in ``mask`` (at least
+    ``min_frames`` long); the correction made at a run's first (last) frame fades out over
+    ``blend_frames`` frames before (after) it, with a quintic ramp, so nothing jumps."""
+    out = values.copy()
+    num = values.shape[0]
+    for a, b in standing_runs(mask, min_frames):
+        out[a:b] = desired[a:b]
         before = np.arange(max(a - blend_frames, 0), a)
         after = np.arange(b, min(b + blend_frames, num))
         for k, u, edge in ((before, (before - a + blend_frames + 1) / (blend_frames + 1), a),
                            (after, (b - 1 + blend_frames + 1 - after) / (blend_frames + 1), b - 1)):
-            out[k] += smootherstep(u)[:, None] * (anchor - xy[edge])
+            out[k] += smootherstep(u)[:, None] * (desired[edge] - values[edge])
     return out

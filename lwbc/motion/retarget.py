@@ -35,6 +35,7 @@ the home pose. After the solve the base is lifted by any remaining sole penetrat
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass
 
@@ -44,6 +45,7 @@ from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 from lwbc.errors import LwbcError
+from lwbc.motion.capture import CAPTURE_VERSION, CaptureCfg, condition_targets, is_captured, smooth_capture
 from lwbc.motion.lm import (
     SmoothedNormalSolver, difference_qpos, integrate_qpos, so3_left_jacobian_inv, so3_log,
 )
@@ -90,6 +92,17 @@ class RetargetCfg:
     """Weight of the second-difference term: a low-pass on the solution (about 8 Hz at 50 fps)
     that keeps frame-to-frame jitter of the residual errors out of the accelerations, which the
     ZMP and the torques of a tracking policy see amplified by fps^2."""
+    w_hip_yaw: float = 0.0
+    """Weight (rad^-2) of a prior pulling each hip yaw towards the human leg's twist, where the
+    targets carry one (captured clips): without it a leg whose foot cannot be reached may rotate
+    by a quarter turn about its own axis, either way, and flip between the two."""
+    w_floor: float = 0.0
+    """Weight (m^-2) of a one-sided penalty on sole points below the floor. Without it a swinging
+    foot that the solve cannot hold at its few centimetres of clearance dips into the floor, and
+    lifting the body out afterwards makes the stance foot float."""
+    capture: CaptureCfg | None = CaptureCfg()
+    """Treatment of captured clips (:mod:`lwbc.motion.capture`); None retargets them like
+    generated ones."""
     flip_speed_rad_per_s: float = 10.0
     """A joint faster than this after the solve (more than a performable clip allows) marks a
     possible branch flip; the clip is solved again from a frame-by-frame warm start."""
@@ -116,7 +129,7 @@ class RetargetCfg:
         if not self.fps > 0:
             raise LwbcError(f"fps must be positive, got {self.fps}")
         weights = [self.w_keypoint, self.w_pelvis, self.w_knee, self.w_ori_pelvis, self.w_ori_torso,
-                   self.w_ori_foot, self.w_ori_hand, self.w_smooth, self.w_accel]
+                   self.w_ori_foot, self.w_ori_hand, self.w_smooth, self.w_accel, self.w_hip_yaw, self.w_floor]
         if min(weights) < 0:
             raise LwbcError("retargeting weights must be non-negative")
         if self.max_iterations < 1:
@@ -158,6 +171,10 @@ class Kinematics:
     """(T, len(ORI_TARGETS), 3, nv) rotation Jacobians (world-frame angular velocity)."""
     foot_points_w: np.ndarray | None = None
     """(T, 2, K, 3) lowest points of the left and right sole capsules (ends, radius below)."""
+    qpos: np.ndarray | None = None
+    """(T, nq) the configurations evaluated (for the joint priors)."""
+    foot_points_jac_z: np.ndarray | None = None
+    """(T, 2, K, nv) vertical Jacobians of ``foot_points_w`` (for the floor term)."""
 
     @property
     def foot_low_z(self) -> np.ndarray:
@@ -208,11 +225,18 @@ class G1Retargeter:
         self.foot_geoms = np.array([
             [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body(f"{s}_ankle_roll_link").id
              and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE] for s in ("left", "right")])
+        self.hip_yaw_joints = np.array([self.joint_names.index(f"{s}_hip_yaw_joint") for s in ("left", "right")])
+        self._capture_solvers: dict[bool, G1Retargeter] = {}
 
     # -- evaluation ------------------------------------------------------------------------------
-    def kinematics(self, qpos: np.ndarray, jacobians: bool = False, feet: bool = False) -> Kinematics:
-        """Forward kinematics of every frame on one MjData (and ``mj_jacSite`` when asked)."""
+    def kinematics(self, qpos: np.ndarray, jacobians: bool = False, feet: bool | None = None) -> Kinematics:
+        """Forward kinematics of every frame on one MjData (and ``mj_jacSite`` when asked).
+
+        ``feet`` (default: when the floor term is on) adds the sole points, and with
+        ``jacobians`` their vertical Jacobians.
+        """
         m, d = self.model, self.data
+        feet = self.cfg.w_floor > 0.0 if feet is None else feet
         num = qpos.shape[0]
         # Whole-array copies per frame (selection afterwards) cost less than fancy indexing.
         site_pos = np.empty((num, m.nsite, 3))
@@ -222,6 +246,10 @@ class G1Retargeter:
         geoms = self.foot_geoms.reshape(-1)
         centre = np.empty((num, geoms.size, 3)) if feet else None
         axis = np.empty((num, geoms.size, 3)) if feet else None
+        floor_jac = jacobians and feet
+        zjac = np.zeros((num, 2 * geoms.size, self.nv)) if floor_jac else None
+        half_len = m.geom_size[geoms, 1]
+        point_jac = np.zeros((3, self.nv))
         for t in range(num):
             d.qpos[:] = qpos[t]
             mujoco.mj_kinematics(m, d)
@@ -235,7 +263,14 @@ class G1Retargeter:
             if feet:
                 centre[t] = d.geom_xpos[geoms]
                 axis[t] = d.geom_xmat[geoms][:, 2::3]
-        points = None
+            if floor_jac:
+                # the lowest point of a capsule end's sphere moves vertically with the end's centre
+                for k, g in enumerate(geoms):
+                    for e, sign in enumerate((1.0, -1.0)):
+                        mujoco.mj_jac(m, d, point_jac, None, centre[t, k] + sign * half_len[k] * axis[t, k],
+                                      int(m.geom_bodyid[g]))
+                        zjac[t, e * geoms.size + k] = point_jac[2]
+        points = points_jac = None
         if feet:
             size = m.geom_size[geoms]
             half = axis * size[None, :, 1:2]
@@ -243,14 +278,16 @@ class G1Retargeter:
             points[..., 2] -= np.tile(size[:, 0], 2)
             side = np.tile(np.repeat([0, 1], self.foot_geoms.shape[1]), 2)
             points = np.stack([points[:, side == 0], points[:, side == 1]], axis=1)
+            if floor_jac:
+                points_jac = np.stack([zjac[:, side == 0], zjac[:, side == 1]], axis=1)
         rot = site_mat[:, self.ori_sites].reshape(num, -1, 3, 3)
-        return Kinematics(site_pos[:, self.pos_sites], rot, jacp, jacr, points)
+        return Kinematics(site_pos[:, self.pos_sites], rot, jacp, jacr, points, qpos, points_jac)
 
     def _pos_weight(self, targets: RetargetTargets) -> np.ndarray:
-        """sqrt(g w_k): (T, P) or (1, P), g the per-frame gain."""
-        if targets.pos_gain is None:
-            return self.sqrt_w_pos[None]
-        return self.sqrt_w_pos[None] * np.sqrt(targets.pos_gain)
+        """sqrt(g w_k) per axis: (T, P, 3) or (1, P, 3), g the per-frame gain times the per-axis one."""
+        w = self.sqrt_w_pos[None] if targets.pos_gain is None else self.sqrt_w_pos[None] * np.sqrt(targets.pos_gain)
+        w = np.repeat(w[..., None], 3, axis=-1)
+        return w if targets.pos_axis_gain is None else w * np.sqrt(targets.pos_axis_gain)[None]
 
     def _ori_weight(self, targets: RetargetTargets) -> np.ndarray:
         """sqrt(g w_ori) (I - (1 - c) a a^T): (T, O, 3, 3), g the per-frame gain."""
@@ -259,20 +296,38 @@ class G1Retargeter:
         gain = np.sqrt(targets.ori_gain)[..., None, None]
         return gain * self.sqrt_w_ori[None, :, None, None] * (np.eye(3) - proj)
 
+    def _hip_yaw_prior(self, targets: RetargetTargets) -> bool:
+        return self.cfg.w_hip_yaw > 0.0 and targets.hip_yaw_ref is not None
+
     def residuals(self, kin: Kinematics, targets: RetargetTargets) -> tuple[np.ndarray, np.ndarray]:
-        """Weighted data residuals (T, 3P + 3O) and the raw orientation log errors (T, O, 3)."""
-        f_pos = self._pos_weight(targets)[..., None] * (kin.pos_w - targets.pos_w)
+        """Weighted data residuals (T, 3P + 3O [+ 2 hip-yaw prior rows] [+ one row per sole point,
+        its depth below the floor]) and the raw orientation log errors (T, O, 3)."""
+        f_pos = self._pos_weight(targets) * (kin.pos_w - targets.pos_w)
         err = so3_log(kin.rot_w @ np.swapaxes(targets.rot_w, -1, -2))
         f_ori = (self._ori_weight(targets) @ err[..., None])[..., 0]
         num = f_pos.shape[0]
-        return np.concatenate([f_pos.reshape(num, -1), f_ori.reshape(num, -1)], axis=1), err
+        parts = [f_pos.reshape(num, -1), f_ori.reshape(num, -1)]
+        if self._hip_yaw_prior(targets):
+            parts.append(np.sqrt(self.cfg.w_hip_yaw) * (kin.qpos[:, 7 + self.hip_yaw_joints] - targets.hip_yaw_ref))
+        if self.cfg.w_floor > 0.0:
+            below = np.minimum(kin.foot_points_w[..., 2], 0.0).reshape(num, -1)
+            parts.append(np.sqrt(self.cfg.w_floor) * below)
+        return np.concatenate(parts, axis=1), err
 
     def data_jacobian(self, kin: Kinematics, targets: RetargetTargets, err: np.ndarray) -> np.ndarray:
-        """Jacobian (T, 3P + 3O, nv) of :meth:`residuals` with respect to tangent steps."""
+        """Jacobian (T, rows of :meth:`residuals`, nv) of :meth:`residuals` with respect to tangent steps."""
         num = kin.pos_w.shape[0]
-        j_pos = self._pos_weight(targets)[..., None, None] * kin.jacp
+        j_pos = self._pos_weight(targets)[..., None] * kin.jacp
         j_ori = self._ori_weight(targets) @ so3_left_jacobian_inv(err) @ kin.jacr
-        return np.concatenate([j_pos.reshape(num, -1, self.nv), j_ori.reshape(num, -1, self.nv)], axis=1)
+        parts = [j_pos.reshape(num, -1, self.nv), j_ori.reshape(num, -1, self.nv)]
+        if self._hip_yaw_prior(targets):
+            prior = np.zeros((num, len(self.hip_yaw_joints), self.nv))
+            prior[:, np.arange(len(self.hip_yaw_joints)), 6 + self.hip_yaw_joints] = np.sqrt(self.cfg.w_hip_yaw)
+            parts.append(prior)
+        if self.cfg.w_floor > 0.0:
+            below = (kin.foot_points_w[..., 2] < 0.0).reshape(num, -1, 1)
+            parts.append(np.sqrt(self.cfg.w_floor) * below * kin.foot_points_jac_z.reshape(num, -1, self.nv))
+        return np.concatenate(parts, axis=1)
 
     def cost(self, f_data: np.ndarray, qpos: np.ndarray) -> float:
         """Total objective: data residuals plus the smoothness term."""
@@ -306,8 +361,10 @@ class G1Retargeter:
         qpos[:, 3:7] = quat
         return qpos
 
-    def solve(self, targets: RetargetTargets, qpos0: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
-        """Levenberg-Marquardt over the whole sequence; returns (qpos, solver info)."""
+    def solve(self, targets: RetargetTargets, qpos0: np.ndarray | None = None,
+              hold_base: bool = False) -> tuple[np.ndarray, dict]:
+        """Levenberg-Marquardt over the whole sequence; returns (qpos, solver info). With
+        ``hold_base`` the base pose stays at ``qpos0``'s and only the joints are solved."""
         cfg = self.cfg
         qpos = self.project(self.initial_guess(targets) if qpos0 is None else qpos0.copy())
         kin = self.kinematics(qpos, jacobians=True)
@@ -327,6 +384,8 @@ class G1Retargeter:
             grad[1:-1] -= 2.0 * accel
             grad[2:] += accel
             fixed = self.pressed_limits(qpos, grad)
+            if hold_base:
+                fixed[:, :6] = True
             accepted = False
             while lam <= cfg.lambda_max:
                 step = normal.solve(jtj, -grad, lam, fixed)
@@ -361,26 +420,64 @@ class G1Retargeter:
         with threadpool_limits(1):
             return self._retarget(motion)
 
+    def capture_solver(self, floor: bool = False) -> G1Retargeter:
+        """The solver of captured clips: this one with the capture settings' weights, with or
+        without the floor term (each built once)."""
+        if floor not in self._capture_solvers:
+            capture = self.cfg.capture or CaptureCfg()
+            self._capture_solvers[floor] = G1Retargeter(dataclasses.replace(
+                self.cfg, w_accel=capture.w_accel, w_hip_yaw=capture.w_hip_yaw,
+                w_floor=capture.w_floor if floor else 0.0, capture=None))
+        return self._capture_solvers[floor]
+
     def _retarget(self, motion: HumanMotion) -> RetargetResult:
         where = f"motion {motion.name!r}"
         start = time.perf_counter()
-        joints_w = resample(motion.joints_w, motion.fps, self.cfg.fps, where)
-        targets = make_targets(joints_w, self.skeleton, where, self.cfg.fps,
-                               self.cfg.floor_window_s, self.cfg.floor_smooth_s)
-        qpos, info = self.solve(targets)
+        capture = self.cfg.capture if is_captured(motion) else None
+        source = motion.joints_w if capture is None else smooth_capture(motion.joints_w, motion.fps, capture)
+        joints_w = resample(source, motion.fps, self.cfg.fps, where)
+        human = make_targets(joints_w, self.skeleton, where, self.cfg.fps,
+                             self.cfg.floor_window_s, self.cfg.floor_smooth_s)
+        targets, solver = human, self
+        if capture is not None:
+            targets = condition_targets(human, joints_w, self.skeleton, self.cfg.fps, capture)
+            solver = self.capture_solver()
+        qpos, info = solver.solve(targets)
         if max_joint_step(qpos) * self.cfg.fps > self.cfg.flip_speed_rad_per_s:
             # a branch flip (see lwbc.motion.warmstart): solve again from a frame-by-frame guess
-            again, info_again = self.solve(targets, sequential_guess(self, targets))
+            again, info_again = solver.solve(targets, sequential_guess(solver, targets))
             # kept only if it removes most of the jump: a fast clip (a run) jumps for other reasons
             if max_joint_step(again) < 0.5 * max_joint_step(qpos):
                 qpos, info = again, {**info_again, "warm_start": "sequential"}
+        if capture is not None:
+            info["capture_version"] = CAPTURE_VERSION
+            if capture.w_floor > 0.0:
+                # the floor term is stiff: it refines a solution that is already close, rather than
+                # dominating the first steps from the home pose (whose feet may be deep in the floor)
+                solver = self.capture_solver(floor=True)
+                qpos, info_floor = solver.solve(targets, qpos)
+                info["floor_iterations"] = info_floor["iterations"]
+            if capture.balance:
+                from lwbc.motion.capture_balance import balance_capture
+
+                qpos, targets, balance_info = balance_capture(
+                    solver, targets, qpos, capture.balance_iterations, capture.balance_margin_m,
+                    base_hz=capture.balance_base_hz, model_hz=capture.balance_model_hz)
+                info.update(balance_info)
         # The solved feet may dip a few millimetres below the floor (toe or heel of a pitched foot);
         # lifting the base by exactly the depth of penetration removes it without touching the joints.
         low = self.kinematics(qpos, feet=True).foot_low_z
         qpos[:, 2] += np.maximum(0.0, -low)
         kin = self.kinematics(qpos, feet=True)
         info["solve_s"] = time.perf_counter() - start
-        stats = self.statistics(qpos, kin, targets, info)
+        # errors against the scaled human (before any conditioning), so they say how closely the
+        # robot follows the person whatever was done to make the clip performable
+        stats = self.statistics(qpos, kin, human, info)
+        if capture is not None:
+            nk = len(KEYPOINT_NAMES)
+            stats["conditioned_keypoint_err_m"] = float(
+                np.linalg.norm(kin.pos_w[:, :nk] - targets.pos_w[:, :nk], axis=-1).mean())
+            stats["planted_share"] = float(targets.planted.mean())
         return RetargetResult(qpos=qpos, keypoints_pos_w=kin.pos_w[:, :len(KEYPOINT_NAMES)].copy(),
                               targets=targets, fps=self.cfg.fps, stats=stats)
 

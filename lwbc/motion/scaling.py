@@ -100,6 +100,8 @@ class RobotSkeleton:
     upper_arm_m: float
     forearm_m: float
     """Elbow to the hand keypoint (on the palm)."""
+    ankle_pitch_range: tuple[float, float] = (-0.873, 0.524)
+    """Range of the ankle pitch joint (rad; positive points the toe down)."""
 
     @property
     def leg_m(self) -> float:
@@ -143,7 +145,8 @@ class RetargetTargets:
     rot_w: np.ndarray
     """(T, len(ORI_TARGETS), 3, 3) target orientations."""
     ori_gain: np.ndarray
-    """(T, len(ORI_TARGETS)) per-frame factor in [0, 1] on each orientation weight."""
+    """(T, len(ORI_TARGETS)) per-frame factor on each orientation weight (in [0, 1], above 1 on
+    the planted feet of captured clips)."""
     twist_axis_w: np.ndarray
     """(T, len(ORI_TARGETS), 3) unit axis whose rotation error is down-weighted."""
     twist_weight: np.ndarray
@@ -157,6 +160,14 @@ class RetargetTargets:
     """(T,) largest extra lift given to a single foot target to keep it out of the floor."""
     pos_gain: np.ndarray | None = None
     """(T, len(POS_TARGETS)) per-frame factor on each position weight (None: all 1)."""
+    pos_axis_gain: np.ndarray | None = None
+    """(len(POS_TARGETS), 3) constant factor on each position weight per world axis (None: all 1)."""
+    planted: np.ndarray | None = None
+    """(T, 2) left/right foot planted flat on the floor (captured clips, :mod:`lwbc.motion.contact`)."""
+    contact: np.ndarray | None = None
+    """(T, 2) left/right foot in contact, flat or pivoting (captured clips)."""
+    hip_yaw_ref: np.ndarray | None = None
+    """(T, 2) reference of the left/right hip yaw prior (captured clips; None: no prior)."""
 
     @property
     def num_frames(self) -> int:
@@ -212,6 +223,7 @@ def measure_robot_skeleton(model: mujoco.MjModel) -> RobotSkeleton:
         shin_m=seg("{}_knee_link", "{}_ankle_pitch_link"),
         upper_arm_m=seg("{}_shoulder_roll_link", "{}_elbow_link"),
         forearm_m=float(hand),
+        ankle_pitch_range=tuple(float(v) for v in model.jnt_range[model.joint("left_ankle_pitch_joint").id]),
     )
 
 

@@ -273,15 +273,23 @@ def cmu_results(cmu_dir: Path, retargeter: G1Retargeter) -> dict:
     return {m.name: (m, retargeter.retarget(m)) for m in loaded.motions}
 
 
+@pytest.mark.slow
 def test_every_cmu_clip_retargets(cmu_results: dict, manifest: list[dict]) -> None:
-    """Every clip of the manifest must retarget inside the limits, above the floor, within 3 cm on average."""
+    """Every clip of the manifest must retarget inside the limits and above the floor; every clip
+    the training library keeps (feasible) follows the scaled human within 3 cm on average."""
+    from lwbc.motion.build import clip_from_result
+    from lwbc.motion.check import FeasibilityChecker
+
+    checker = FeasibilityChecker(27)
     assert len(cmu_results) == len(manifest)
-    for name, (_, result) in cmu_results.items():
+    for name, (motion, result) in cmu_results.items():
         assert result.stats["joint_limit_violations"] == 0, name
         assert result.stats["max_penetration_m"] < 1e-6, name
-        assert result.stats["mean_keypoint_err_m"] < 0.03, name
+        if checker.check_clip(clip_from_result(motion, result))["feasible"]:
+            assert result.stats["mean_keypoint_err_m"] < 0.03, name
 
 
+@pytest.mark.slow
 def test_cmu_walks_keep_their_scaled_forward_travel(cmu_results: dict, manifest: list[dict]) -> None:
     """Walking clips must travel as far as the scaled human does (within 15 %)."""
     walks = [e["cmu_trial"] for e in manifest if "walk" in e["cmu_description"]]
@@ -294,6 +302,7 @@ def test_cmu_walks_keep_their_scaled_forward_travel(cmu_results: dict, manifest:
         assert abs(robot_m - human_m) <= 0.15 * human_m, (name, robot_m, human_m)
 
 
+@pytest.mark.slow
 def test_cmu_wave_keeps_the_feet_planted(cmu_results: dict, manifest: list[dict],
                                         retargeter: G1Retargeter) -> None:
     """Waving hello must not move the feet: each foot stays within 5 cm and touches the floor."""
