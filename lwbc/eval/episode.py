@@ -100,6 +100,8 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
         "root_yaw_error_deg": lambda: M.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"]),
         "root_yaw_error_max_deg": lambda: M.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"], reduce="max"),
         "root_velocity_error_m_per_s": lambda: M.compute_root_velocity_error(root, root_ref, dt_s),
+        "travel_ratio": lambda: M.compute_travel_ratio(root, root_ref),
+        "final_yaw_error_deg": lambda: M.compute_final_yaw_error_deg(rec["quat"], rec["quat_ref"]),
         "joint_error_rad": lambda: M.compute_joint_error_rad(rec["q"], rec["q_ref"]),
         "velocity_error_m_per_s": lambda: M.compute_velocity_error(kp, kp_ref, dt_s),
         "acceleration_error_m_per_s2": lambda: M.compute_acceleration_error(kp, kp_ref, dt_s),
@@ -118,7 +120,8 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
 EPISODE_METRICS: tuple[str, ...] = (
     "success", "stability", "motion_quality", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
     "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m", "root_pos_error_max_m",
-    "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "joint_error_rad",
+    "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "travel_ratio",
+    "final_yaw_error_deg", "joint_error_rad",
     "velocity_error_m_per_s", "acceleration_error_m_per_s2", "jerk_m_per_s3", "foot_sliding_m_per_s",
     "single_support_share", "ref_single_support_share", "touchdowns_per_s", "ref_touchdowns_per_s",
     "contact_agreement", "push_count",

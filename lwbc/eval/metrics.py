@@ -229,6 +229,30 @@ def compute_root_yaw_error_deg(root_quat_wxyz: np.ndarray, ref_root_quat_wxyz: n
     return _reduce(yaw_error_deg(quat, quat_ref), reduce)
 
 
+MIN_TRAVEL_FOR_RATIO_M = 0.5
+"""A reference travelling less than this (net, horizontal) has no travel ratio (NaN): a ratio of small
+displacements is noise."""
+
+
+def compute_travel_ratio(root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray,
+                         min_ref_travel_m: float = MIN_TRAVEL_FOR_RATIO_M) -> float:
+    """Net horizontal pelvis travel along the reference's net travel direction, over the reference's
+    net travel (1: as far as the reference, 0: stood still, < 0: went the other way); NaN when the
+    reference travels less than ``min_ref_travel_m``."""
+    root, root_ref = _check_pair("travel ratio", root_pos_w, ref_root_pos_w, 2)
+    ref = root_ref[-1, :2] - root_ref[0, :2]
+    length = float(np.linalg.norm(ref))
+    if length < min_ref_travel_m:
+        return float("nan")
+    return float(np.dot(root[-1, :2] - root[0, :2], ref) / length ** 2)
+
+
+def compute_final_yaw_error_deg(root_quat_wxyz: np.ndarray, ref_root_quat_wxyz: np.ndarray) -> float:
+    """Pelvis heading error at the episode's last frame (deg, wrapped): where a turn ended up."""
+    quat, quat_ref = _check_pair("final yaw error", root_quat_wxyz, ref_root_quat_wxyz, 2)
+    return float(yaw_error_deg(quat[-1:], quat_ref[-1:])[0])
+
+
 def compute_root_velocity_error(root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray, dt_s: float) -> float:
     """Mean pelvis linear velocity error (m/s, 3-D, finite differences); 0 for a single frame."""
     root, root_ref = _check_pair("root velocity error", root_pos_w, ref_root_pos_w, 2)

@@ -79,8 +79,9 @@ def read_metrics_csv(csv_path: Path) -> pd.DataFrame:
 def read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
     """Rows of episodes whose every metric was written (a row cut off by Ctrl-C is dropped).
 
-    Tracking episodes need every suite metric with a number; experiment rows are kept when their
-    value is a number or an explicit ``nan`` (a metric undefined for that episode).
+    Tracking episodes need every suite metric with a number or an explicit ``nan`` (a metric
+    undefined for that episode, e.g. the travel ratio of a clip that does not travel); experiment
+    rows are kept on the same condition. A row cut off mid-write has no such value.
     """
     if not csv_path.is_file():
         return pd.DataFrame(columns=list(CSV_COLUMNS))
@@ -88,9 +89,10 @@ def read_done(csv_path: Path, metric_names: tuple[str, ...]) -> pd.DataFrame:
     text = rows["value"].astype(str)
     rows["value"] = pd.to_numeric(rows["value"], errors="coerce")
     tracking = rows["experiment"] == "tracking"
-    track = rows[tracking & rows["metric"].isin(metric_names) & rows["value"].notna()]
+    written = rows["value"].notna() | (text.str.lower() == "nan")
+    track = rows[tracking & rows["metric"].isin(metric_names) & written]
     complete = track.groupby(["policy", "episode"])["metric"].transform("nunique") == len(metric_names)
-    other = rows[~tracking & (rows["value"].notna() | (text.str.lower() == "nan"))]
+    other = rows[~tracking & written]
     return pd.concat([track[complete], other]).drop_duplicates(["policy", "episode", "metric"])
 
 

@@ -173,3 +173,31 @@ def test_loaded_foot_slide_threshold() -> None:
     vel[:, 0, 0] = 0.2
     assert M.compute_foot_sliding(vel, np.full((2, 2), 90.0)) == 0.0
     assert M.compute_foot_sliding(vel, np.full((2, 2), 200.0)) == pytest.approx(0.1)
+
+
+def test_travel_ratio_tells_walking_from_standing_and_from_walking_backwards() -> None:
+    """1 m forward reference: walking it is 1, standing 0, walking back -1; a reference that stays put has none."""
+    from lwbc.eval.metrics import compute_travel_ratio
+
+    t = np.linspace(0.0, 1.0, 51)[:, None]
+    ref = np.concatenate([t, 0 * t, 0.8 + 0 * t], axis=1)
+    assert compute_travel_ratio(ref, ref) == pytest.approx(1.0)
+    assert compute_travel_ratio(np.repeat(ref[:1], 51, axis=0), ref) == pytest.approx(0.0)
+    assert compute_travel_ratio(ref * [-1, 1, 1], ref) == pytest.approx(-1.0)
+    sideways = ref[:, [1, 0, 2]]
+    assert compute_travel_ratio(sideways, ref) == pytest.approx(0.0)  # as far, the wrong way: no progress
+    assert np.isnan(compute_travel_ratio(ref, ref * [0.4, 1, 1]))  # 0.4 m reference: below the 0.5 m floor
+
+
+def test_final_yaw_error_is_where_the_turn_ended() -> None:
+    """A 90 deg left turn never made ends 90 deg off; made, 0; overshot to 120 deg, 30."""
+    from lwbc.eval.metrics import compute_final_yaw_error_deg
+
+    def yaw_quats(deg: np.ndarray) -> np.ndarray:
+        half = np.deg2rad(deg) / 2
+        return np.stack([np.cos(half), 0 * half, 0 * half, np.sin(half)], axis=1)
+
+    ref = yaw_quats(np.linspace(0, 90, 20))
+    assert compute_final_yaw_error_deg(yaw_quats(np.zeros(20)), ref) == pytest.approx(90.0)
+    assert compute_final_yaw_error_deg(ref, ref) == pytest.approx(0.0, abs=1e-9)
+    assert compute_final_yaw_error_deg(yaw_quats(np.linspace(0, 120, 20)), ref) == pytest.approx(30.0)
