@@ -65,6 +65,9 @@ class CaptureCfg:
     """When a foot is in contact, flat or pivoting (:mod:`lwbc.motion.contact`)."""
     blend_s: float = 0.08
     """Ramp of a foot's targets into and out of a contact."""
+    pivot_ramp_s: float = 0.15
+    """A heel or toe pivot next to a flat plant takes this long to reach the human foot's pitch
+    (a foot slapping flat within a frame or two would spin the ankle faster than the check allows)."""
     plant_pos_gain: float = 1000.0
     """Factor on the position weight of a foot in contact."""
     plant_ori_gain: float = 100.0
@@ -76,7 +79,7 @@ class CaptureCfg:
     swing_ori_gain: float = 0.3
     """Least factor on a foot's orientation weight anywhere (the target pitch is reachable; a
     swinging foot left free to pitch dips its long toe into the floor)."""
-    reach: float = 0.97
+    reach: float = 0.99
     """Share of the leg's length (hip to ankle) a foot in contact may be away from its hip; where
     the scaled human's pelvis is higher, the upper body is lowered (:func:`settle_upper_body`)."""
     settle_s: float = 0.1
@@ -212,7 +215,8 @@ def condition_targets(targets, joints_w: np.ndarray, robot, fps: float, cfg: Cap
                                   pos_w[:, knees[i]], ankle, robot.ankle_pitch_range, cfg.ankle_margin_rad)
         kp = _above_floor(ankle + rot @ sole.keypoint_f, rot, sole)
         contact, flat = contact_runs(kp, rot, sole, fps, cfg.contact)
-        kp_c, rot_c, pivot = contact_targets(kp, rot, contact, flat, sole, blend)
+        kp_c, rot_c, pivot = contact_targets(kp, rot, contact, flat, sole, max(1, int(round(cfg.pivot_ramp_s * fps))))
+        flat = contact & (pivot == 0)
         # into and out of each contact the correction fades over `blend` frames (no jumps)
         yaw, pitch = _yaw_pitch(rot)
         yaw_c, pitch_c = _yaw_pitch(rot_c)

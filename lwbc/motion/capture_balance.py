@@ -112,12 +112,13 @@ def second_difference(x: np.ndarray, dt_s: float) -> np.ndarray:
 
 def plan_correction(dt_s: float, err: np.ndarray, omega2: np.ndarray, flight: np.ndarray,
                     base: np.ndarray | None = None, r: float = 1e-9, w_flight: float = 1e-2,
-                    w_still: float = 1e-3) -> np.ndarray:
+                    w_still: float = 1e-3, still: np.ndarray | None = None) -> np.ndarray:
     """Horizontal correction d (T, 2) of a path ``base`` (T, 2; default zero) whose cart-table ZMP
     change d_k - d''_k / omega_k^2 follows ``err`` (T, 2) on supported frames, minimising also
-    r sum jerk(base + d)^2, w_flight sum d''^2 over flight frames and w_still sum d^2 (a
-    correction nothing asks for stays zero). Second differences at the first and last frame are
-    their neighbours' (as the feasibility check's are). One banded Cholesky solves both axes."""
+    r sum jerk(base + d)^2, w_flight sum d''^2 over flight frames and w_still sum (d - still)^2
+    (``still`` default zero: a correction nothing asks for stays zero). Second differences at the
+    first and last frame are their neighbours' (as the feasibility check's are). One banded
+    Cholesky solves both axes."""
     num = err.shape[0]
     ab, atb = np.zeros((4, num)), np.zeros((num, 2))
     rows = np.arange(num)
@@ -137,12 +138,13 @@ def plan_correction(dt_s: float, err: np.ndarray, omega2: np.ndarray, flight: np
         [base[k:num - 3 + k] for k in range(4)], axis=-1) @ jerk
     scale = np.sqrt(r) / dt_s**3
     _accumulate(ab, atb, np.arange(num - 3), np.tile(scale * jerk, (num - 3, 1)), -scale * base_jerk)
-    _accumulate(ab, atb, rows, np.full((num, 1), np.sqrt(w_still)), np.zeros((num, 2)))
+    rest = np.zeros((num, 2)) if still is None else still
+    _accumulate(ab, atb, rows, np.full((num, 1), np.sqrt(w_still)), np.sqrt(w_still) * rest)
     return solveh_banded(ab, atb, lower=True)
 
 
 def plan_pelvis(dt_s: float, support: dict, base_xy: np.ndarray, path_xy: np.ndarray, omega2: np.ndarray,
-                margin_m: float, rounds: int = 3, model_hz: float = 5.0) -> np.ndarray:
+                margin_m: float, rounds: int = 3, model_hz: float = 5.0, w_shift: float = 1e-3) -> np.ndarray:
     """A smooth horizontal pelvis path (T, 2) near ``path_xy`` whose ZMP lies ``margin_m`` inside
     support, given the clip measured with the pelvis at ``base_xy``.
 
@@ -150,7 +152,8 @@ def plan_pelvis(dt_s: float, support: dict, base_xy: np.ndarray, path_xy: np.nda
     model error; it is low-passed at ``model_hz`` (a pelvis that jolts makes the legs jolt too,
     which a smooth pelvis removes, so those spikes are not to be chased) and assumed to stay as
     the pelvis moves. The ZMP the path would have is then pulled inside support and the path
-    planned again, ``rounds`` times."""
+    planned again, ``rounds`` times, each round's change weighted by ``w_shift`` (m^-2, against
+    the ZMP's squared error)."""
     flight = support["flight"]
     zmp = support["zmp"]
     model = zmp - (base_xy - second_difference(base_xy, dt_s) / np.maximum(omega2, 1.0)[:, None])
@@ -162,7 +165,7 @@ def plan_pelvis(dt_s: float, support: dict, base_xy: np.ndarray, path_xy: np.nda
         predicted = path - second_difference(path, dt_s) / np.maximum(omega2, 1.0)[:, None] + model
         wanted = desired_zmp({**support, "zmp": predicted}, margin_m)
         err = np.where(ok[:, None], wanted - predicted, np.nan)
-        path = path + plan_correction(dt_s, err, omega2, flight, base=path)
+        path = path + plan_correction(dt_s, err, omega2, flight, base=path, w_still=w_shift)
     return path
 
 
@@ -214,7 +217,7 @@ def smooth_base(qpos: np.ndarray, dt_s: float, cutoff_hz: float) -> np.ndarray:
 
 def balance_capture(solver, targets: RetargetTargets, qpos: np.ndarray, iterations: int = 4,
                     margin_m: float = 0.015, goal_share: float = 0.99, base_hz: float = 4.0,
-                    model_hz: float = 5.0, step: float = 1.0) -> tuple[np.ndarray, RetargetTargets, dict]:
+                    model_hz: float = 5.0, step: float = 1.0, w_shift: float = 1e-2) -> tuple[np.ndarray, RetargetTargets, dict]:
     """Re-plan a retargeted captured clip's horizontal pelvis path until its ZMP lies inside
     support in ``goal_share`` of the supported frames (or ``iterations`` plans were made); returns
     the best configurations found, their targets and diagnostics.
@@ -243,7 +246,7 @@ def balance_capture(solver, targets: RetargetTargets, qpos: np.ndarray, iteratio
             break
         com = sup["com_w"]
         omega2 = (GRAVITY_MPS2 + second_difference(com[:, 2], dt)) / np.maximum(com[:, 2], 0.1)
-        planned = plan_pelvis(dt, sup, qpos[:, :2], human_xy, omega2, margin_m, model_hz=model_hz)
+        planned = plan_pelvis(dt, sup, qpos[:, :2], human_xy, omega2, margin_m, model_hz=model_hz, w_shift=w_shift)
         # a damped fixed-point step: the legs answer a moved pelvis, which moves the model error
         path = qpos[:, :2] + step * (planned - qpos[:, :2])
         shift = path - human_xy
