@@ -84,7 +84,7 @@ def render_filmstrip(paths: list[str | os.PathLike[str]], out: str | os.PathLike
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from lwbc.analysis.replay import read_rollout
+    from lwbc.eval.recording import read_rollout
     from lwbc.outputs import atomic_output
 
     out = Path(out)

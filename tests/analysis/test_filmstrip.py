@@ -24,7 +24,7 @@ SUITE = ('format_version = 1\nname = "fs"\n[episodes]\nseeds = 1\n[perturbations
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """A standing and a 1 m/s walking clip, recorded for the robot on a stand: it passes one, loses the other."""
-    from lwbc.eval.cli import run_eval
+    from lwbc.cli.eval import run_eval
 
     root = tmp_path_factory.mktemp("filmstrip")
     clips = (make_clip("stand_wave", "easy", 1.2, 0.5, 0.0), make_clip("walk_off", "easy", 1.2, 0.0, 0.0, 1.0))
