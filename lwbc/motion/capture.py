@@ -42,8 +42,10 @@ from lwbc.motion.footlock import blend_runs
 from lwbc.motion.skeleton import HumanMotion
 from lwbc.motion.skeleton import JOINT_INDEX as J
 
-CAPTURE_VERSION = 1
-"""Version of the treatment of captured clips (this module and :mod:`lwbc.motion.capture_balance`)."""
+CAPTURE_VERSION = 2
+"""Version of the treatment of captured clips (this module, :mod:`lwbc.motion.contact` and
+:mod:`lwbc.motion.capture_balance`); version 1 is the plain retargeting that came before. Cached
+BVH libraries are keyed on it."""
 
 CAPTURED_LOADERS: tuple[str, ...] = ("bvh",)
 """Loaders whose motions are motion capture and get this treatment."""

@@ -47,15 +47,18 @@ def bvh_library_path(folder: Path) -> Path:
             digest.update(f.relative_to(folder).as_posix().encode())
             digest.update(f.read_bytes())
     _code_digest(digest)
-    return _cache_root() / f"bvh-{folder.name}-g1-27dof-{digest.hexdigest()[:12]}.npz"
+    from lwbc.motion.capture import CAPTURE_VERSION
+
+    return _cache_root() / f"bvh-{folder.name}-g1-27dof-capture{CAPTURE_VERSION}-{digest.hexdigest()[:12]}.npz"
 
 
-def _build_cached(path: Path, what: str, load: Callable[[], list]) -> Path:
+def _build_cached(path: Path, what: str, load: Callable[[], list], build_config: dict | None = None) -> Path:
     if not path.is_file():
         from lwbc.motion.build import build_motion_library
 
         print(f"retargeting {what} once (cached at {path}) ...", file=sys.stderr)
-        library, _ = build_motion_library(load())  # each clip's line (and why it was skipped) on stderr
+        # each clip's line (and why it was skipped) on stderr
+        library, _ = build_motion_library(load(), build_config=build_config)
         if library is None:
             raise LwbcError(f"{what}: no clip could be retargeted")
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -74,9 +77,25 @@ def _bvh_folder_motions(folder: Path) -> list:
     return motions
 
 
+def feasible_clips(library, part: str) -> list:
+    """The clips of ``library`` its feasibility check passed; each one left out is named on stderr
+    with the thresholds it breaks (as ``lwbc motion build --strict`` leaves them out)."""
+    kept = []
+    for clip in library.clips:
+        if clip.check.get("feasible", True):
+            kept.append(clip)
+        else:
+            print(f"lwbc: {part}: left out infeasible clip {clip.name}: {'; '.join(clip.check.get('failed', []))}",
+                  file=sys.stderr)
+    if not kept:
+        raise LwbcError(f"{part}: none of the {len(library.clips)} clips is feasible (each reason above)")
+    return kept
+
+
 MOTIONS_HELP = ("motion libraries, comma-separated: 'builtin', a file written by `lwbc motion build`, or "
                 "'bvh:DIR' (a BVH folder with an optional manifest.json beside its clips or its bvh/ folder, "
-                "retargeted once and cached), e.g. builtin,bvh:../shared/data/cmu")
+                "retargeted once and cached; clips that fail the feasibility check are left out, each named "
+                "on stderr), e.g. builtin,bvh:../shared/data/cmu")
 
 
 def resolve_motions(motions: str) -> tuple[list, str]:
@@ -93,9 +112,11 @@ def resolve_motions(motions: str) -> tuple[list, str]:
             folder = Path(part[4:])
             if not folder.is_dir():
                 raise LwbcError(f"{part}: no such BVH folder")
+            from lwbc.motion.capture import CAPTURE_VERSION
+
             path = _build_cached(bvh_library_path(folder), f"the BVH clips of {folder}",
-                                 lambda: _bvh_folder_motions(folder))
-            ident = f"bvh:{folder.name}"
+                                 lambda: _bvh_folder_motions(folder), {"capture_version": CAPTURE_VERSION})
+            ident = f"bvh:{folder.name}@capture{CAPTURE_VERSION}"
         else:
             path, ident = Path(part), part
             if not path.exists():
@@ -106,7 +127,9 @@ def resolve_motions(motions: str) -> tuple[list, str]:
             raise LwbcError(f"{part}: the teacher tracks the 27-DoF G1, this library has {library.num_dof} DoF")
         version = library.build_config.get("generator_version") if isinstance(library.build_config, dict) else None
         ids.append(ident if version is None else f"{ident}@{version}")
-        clips.extend(library.clips)
+        # a reference no robot can perform teaches nothing and fails every evaluation: captured
+        # clips the check rejects stay out of training and evaluation
+        clips.extend(feasible_clips(library, part) if part.startswith("bvh:") else library.clips)
     names = [c.name for c in clips]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
