@@ -4,7 +4,7 @@ Built-in clips are generated from footstep plans, so their feet are flat, still 
 floor by construction. Captured clips (BVH files) are not, and retargeting them as they are gives
 references no robot can perform (measured on the 13 CMU clips: stance feet floating 8-21 mm,
 hip yaw flipping at 20-154 rad/s, ZMP estimates jumping by decimetres between frames). The
-causes and what this module does about each:
+causes and what is done about each:
 
 - **Marker noise and glitches.** Captured joints jitter by millimetres and some frames jump by
   centimetres (a swapped or occluded marker). Differentiated twice, millimetres at 50 Hz are
@@ -12,35 +12,51 @@ causes and what this module does about each:
   median-filtered over ``median_s`` (removes glitches of a few frames, keeps edges) and
   low-passed with a zero-phase Butterworth filter at ``lowpass_hz`` (:func:`smooth_capture`),
   the usual treatment of gait capture in biomechanics.
-- **Feet beyond the G1's ankle.** At toe-off the human foot points further down than the G1's
-  ankle pitch allows (0.52 rad); the solver then rotates the whole leg by about 90 degrees of hip
-  yaw so the ankle *roll* adds pitch, on one side or the other, and flips between the two. The
-  foot pitch target is kept within the ankle's range relative to the target shin
-  (:func:`reachable_foot_frames`), so no such trade exists.
-- **Stance feet that float.** A foot the human has planted is pinned for the robot: its keypoint
-  target holds the run's median position with the flat sole exactly on the floor, its orientation
-  flat at the run's median heading, with weights that make the pelvis give way rather than the
-  foot (:func:`plant_targets`). The human's own stance foot rolls and sits at a per-foot height
-  that depends on marker placement; copying that is what made the robot's feet float.
+- **Hip-yaw flips.** Two causes, both removed by the foot frames (:func:`capture_foot_frames`):
+  at toe-off the human foot points further down than the G1's ankle pitch allows (0.52 rad), and
+  the solver rotated the leg a quarter turn in hip yaw so the ankle roll added pitch, on either
+  side; and a heading-pitch foot frame turns half round when a swinging foot points down and back,
+  which the leg followed. The foot pitch target is kept inside the ankle's range relative to the
+  target shin, and the frame is built from the toe direction and the pelvis's lateral axis. A weak
+  prior pulls each hip yaw towards the human foot's heading relative to the pelvis
+  (:func:`leg_twist`, ``RetargetCfg.w_hip_yaw``).
+- **Stance feet that float or slide.** Each foot's contacts become flat plants and heel or toe
+  pivots on the floor (:mod:`lwbc.motion.contact`), held with weights that make the pelvis give
+  way rather than the foot; a one-sided floor term keeps every sole point out of the floor
+  (``RetargetCfg.w_floor``), so the body is never lifted out of it afterwards. Where a foot in
+  contact is further from its hip than the leg reaches, the upper body comes down a little
+  (:func:`settle_drop`).
+- **A ZMP outside the feet.** The pelvis path is re-planned by :mod:`lwbc.motion.capture_balance`.
 
-Every clip conditioned this way records ``capture_version`` in its statistics; a change here
-bumps :data:`CAPTURE_VERSION`, and libraries built from BVH folders carry it.
+Every clip treated this way records ``capture_version`` in its statistics; a change here bumps
+:data:`CAPTURE_VERSION`, and libraries built from BVH folders carry it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import binary_dilation, gaussian_filter1d, maximum_filter1d, median_filter
+from scipy.ndimage import (
+    binary_dilation,
+    gaussian_filter1d,
+    maximum_filter1d,
+    median_filter,
+)
 from scipy.signal import butter, filtfilt
 
 from lwbc.errors import LwbcError
-from lwbc.motion.contact import ContactCfg, SoleGeometry, contact_runs, contact_targets, yaw_pitch_frames
+from lwbc.motion.contact import (
+    ContactCfg,
+    SoleGeometry,
+    contact_runs,
+    contact_targets,
+    yaw_pitch_frames,
+)
 from lwbc.motion.footlock import blend_runs
-from lwbc.motion.skeleton import HumanMotion
 from lwbc.motion.skeleton import JOINT_INDEX as J
+from lwbc.motion.skeleton import HumanMotion
 
 CAPTURE_VERSION = 2
 """Version of the treatment of captured clips (this module, :mod:`lwbc.motion.contact` and
@@ -63,7 +79,7 @@ class CaptureCfg:
     """Cut-off of the zero-phase 4th-order Butterworth low-pass on the joint positions."""
     ankle_margin_rad: float = 0.05
     """The foot pitch target stays this far inside the ankle pitch range (relative to the shin)."""
-    contact: ContactCfg = ContactCfg()
+    contact: ContactCfg = field(default_factory=ContactCfg)
     """When a foot is in contact, flat or pivoting (:mod:`lwbc.motion.contact`)."""
     blend_s: float = 0.08
     """Ramp of a foot's targets into and out of a contact."""
@@ -130,7 +146,7 @@ def smooth_capture(joints_w: np.ndarray, fps: float, cfg: CaptureCfg) -> np.ndar
     """(T, J, 3) joints median-filtered over ``cfg.median_s`` and low-passed at ``cfg.lowpass_hz``
     (zero phase, so contacts keep their timing)."""
     out = np.asarray(joints_w, dtype=np.float64)
-    size = int(round(cfg.median_s * fps)) | 1
+    size = round(cfg.median_s * fps) | 1
     if size > 1 and out.shape[0] > size:
         out = median_filter(out, size=(size, 1, 1), mode="nearest")
     nyquist = 0.5 * fps
@@ -206,7 +222,7 @@ def condition_targets(targets, joints_w: np.ndarray, robot, fps: float, cfg: Cap
     feet = [POS_TARGETS.index(f"{s}_foot") for s in SIDES]
     knees = [POS_TARGETS.index(f"{s}_knee") for s in SIDES]
     foot_ori = [ORI_TARGETS.index(f"{s}_foot") for s in SIDES]
-    blend = max(1, int(round(cfg.blend_s * fps)))
+    blend = max(1, round(cfg.blend_s * fps))
     contacts, flats = [], []
     left = rot_w[:, ORI_TARGETS.index("pelvis"), :, 1]
     for i, s in enumerate(SIDES):
@@ -217,7 +233,7 @@ def condition_targets(targets, joints_w: np.ndarray, robot, fps: float, cfg: Cap
                                   pos_w[:, knees[i]], ankle, robot.ankle_pitch_range, cfg.ankle_margin_rad)
         kp = _above_floor(ankle + rot @ sole.keypoint_f, rot, sole)
         contact, flat = contact_runs(kp, rot, sole, fps, cfg.contact)
-        kp_c, rot_c, pivot = contact_targets(kp, rot, contact, flat, sole, max(1, int(round(cfg.pivot_ramp_s * fps))))
+        kp_c, rot_c, pivot = contact_targets(kp, rot, contact, flat, sole, max(1, round(cfg.pivot_ramp_s * fps)))
         flat = contact & (pivot == 0)
         # into and out of each contact the correction fades over `blend` frames (no jumps)
         yaw, pitch = _yaw_pitch(rot)

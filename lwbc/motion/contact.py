@@ -125,11 +125,11 @@ def contact_runs(kp_w: np.ndarray, rot: np.ndarray, sole: SoleGeometry, fps: flo
     speed = np.linalg.norm(step, axis=-1) * fps
     tilt = np.arccos(np.clip(rot[:, 2, 2], -1.0, 1.0))
     contact = (low[:, 2] < cfg.height_m) & (speed < cfg.speed_m_per_s)
-    contact = _runs_at_least(_close_gaps(contact, int(round(cfg.gap_s * fps))), int(round(cfg.min_s * fps)))
+    contact = _runs_at_least(_close_gaps(contact, round(cfg.gap_s * fps)), round(cfg.min_s * fps))
     ankle_speed = np.linalg.norm(np.gradient(ankle[:, :2], axis=0), axis=-1) * fps
     hovering = ~contact & (ankle_speed < cfg.rock_speed_m_per_s) & (low[:, 2] < cfg.rock_height_m)
-    resting = _runs_at_least(_close_gaps(hovering, int(round(cfg.gap_s * fps))) & ~contact,
-                             int(round(cfg.rock_min_s * fps)))
+    resting = _runs_at_least(_close_gaps(hovering, round(cfg.gap_s * fps)) & ~contact,
+                             round(cfg.rock_min_s * fps))
     flat = (contact & (tilt < cfg.flat_tilt_rad)) | resting
     return contact | resting, flat
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
@@ -100,7 +100,7 @@ class RetargetCfg:
     """Weight (m^-2) of a one-sided penalty on sole points below the floor. Without it a swinging
     foot that the solve cannot hold at its few centimetres of clearance dips into the floor, and
     lifting the body out afterwards makes the stance foot float."""
-    capture: CaptureCfg | None = CaptureCfg()
+    capture: CaptureCfg | None = field(default_factory=CaptureCfg)
     """Treatment of captured clips (:mod:`lwbc.motion.capture`); None retargets them like
     generated ones."""
     flip_speed_rad_per_s: float = 10.0

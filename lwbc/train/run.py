@@ -115,7 +115,7 @@ def resolve_motions(motions: str) -> tuple[list, str]:
             from lwbc.motion.capture import CAPTURE_VERSION
 
             path = _build_cached(bvh_library_path(folder), f"the BVH clips of {folder}",
-                                 lambda: _bvh_folder_motions(folder), {"capture_version": CAPTURE_VERSION})
+                                 lambda folder=folder: _bvh_folder_motions(folder), {"capture_version": CAPTURE_VERSION})
             ident = f"bvh:{folder.name}@capture{CAPTURE_VERSION}"
         else:
             path, ident = Path(part), part

@@ -12,9 +12,17 @@ import numpy as np
 import pytest
 
 from lwbc.motion.capture import (
-    CaptureCfg, capture_foot_frames, leg_twist, settle_drop, smooth_capture,
+    CaptureCfg,
+    capture_foot_frames,
+    leg_twist,
+    settle_drop,
+    smooth_capture,
 )
-from lwbc.motion.capture_balance import nearest_inside, plan_correction, second_difference
+from lwbc.motion.capture_balance import (
+    nearest_inside,
+    plan_correction,
+    second_difference,
+)
 from lwbc.motion.contact import SoleGeometry, contact_targets, yaw_pitch_frames
 from lwbc.motion.lm import integrate_qpos
 from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
