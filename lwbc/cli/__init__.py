@@ -18,16 +18,16 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from lwbc import __version__
-from lwbc.cli import (bench, compare, demo, eval, export, info, motion, replay, report, run, train, training_report,
-                      tsne, view)
+from lwbc.cli import (bench, compare, demo, eval, export, filmstrip, info, motion, replay, report, run, train,
+                      training_report, tsne, view)
 from lwbc.cli.output import print_json, show_progress
 from lwbc.cli.parser import OneLineParser, one_line
 from lwbc.errors import LwbcError
 
 Handler = Callable[[argparse.Namespace], int]
 
-COMMANDS = (info, demo, bench, export, eval, run, replay, view, training_report, report, compare, tsne, train,
-            motion)
+COMMANDS = (info, demo, bench, export, eval, run, replay, filmstrip, view, training_report, report, compare, tsne,
+            train, motion)
 """The subcommand modules, in the order ``lwbc --help`` lists them."""
 
 

@@ -86,3 +86,17 @@ def test_filmstrip_png_shows_the_robot_in_every_row(recorded: dict[str, Path], t
 
     image = imageio.imread(out)
     assert image.shape[1] == 3 * 96 and image.shape[0] >= 2 * 72  # 3 frames wide, 2 rows high
+
+
+def test_cli_refuses_to_overwrite_an_input_and_needs_a_png(recorded: dict[str, Path], tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture) -> None:
+    """`lwbc filmstrip` with --out naming one of its rollouts, or not a .png: one error line, exit 2, input kept."""
+    from lwbc.cli import main
+
+    mcap = recorded["stand_wave"]
+    before = mcap.read_bytes()
+    for out in (str(mcap), str(tmp_path / "strip.jpg")):
+        assert main(["filmstrip", str(mcap), "--out", out]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("lwbc: error:")
+    assert mcap.read_bytes() == before and not list(tmp_path.iterdir())
