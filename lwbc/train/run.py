@@ -127,7 +127,10 @@ def resolve_motions(motions: str) -> tuple[list, str]:
         if library.num_dof != 27:
             raise LwbcError(f"{part}: the teacher tracks the 27-DoF G1, this library has {library.num_dof} DoF")
         version = library.build_config.get("generator_version") if isinstance(library.build_config, dict) else None
-        ids.append(ident if version is None else f"{ident}@{version}")
+        if version is None:  # the built-in library records its generator's version per clip
+            versions = {c.source.get("generator_version") for c in library.clips if isinstance(c.source, dict)}
+            version = versions.pop() if len(versions) == 1 else None
+        ids.append(ident if version is None or "@" in ident else f"{ident}@{version}")
         # a reference no robot can perform teaches nothing and fails every evaluation: captured
         # clips the check rejects stay out of training and evaluation
         clips.extend(feasible_clips(library, part) if part.startswith("bvh:") else library.clips)
