@@ -40,7 +40,16 @@ def run_motion_build(source: str, path: str | None, out: str, manifest: str | No
                      fps: float | None = None, as_json: bool = False, clips: str | None = None,
                      max_clips: int | None = None, strict: bool = False) -> int:
     """Build the library (:func:`lwbc.motion.build.build_library_file`); one line or one JSON object."""
+    from pathlib import Path
+
     from lwbc.cli.output import print_json
+    from lwbc.outputs import check_output_file
+
+    # the output is checked before the retargeting stack loads (scipy and MuJoCo take seconds);
+    # build_library_file checks it again against the exact source files it reads
+    folder = Path(path) if path else None
+    sources = sorted(str(p) for p in folder.iterdir()) if folder is not None and folder.is_dir() else [path]
+    check_output_file(out, "--out", (".npz",), inputs=[*sources, manifest])
     from lwbc.motion.build import build_library_file, build_summary_line
 
     summary = build_library_file(source, path, out, manifest=manifest, num_dof=num_dof, fps=fps, clips=clips,

@@ -44,7 +44,6 @@ from scipy.ndimage import (
     maximum_filter1d,
     median_filter,
 )
-from scipy.signal import butter, filtfilt
 
 from lwbc.errors import LwbcError
 from lwbc.motion.contact import (
@@ -151,6 +150,8 @@ def smooth_capture(joints_w: np.ndarray, fps: float, cfg: CaptureCfg) -> np.ndar
         out = median_filter(out, size=(size, 1, 1), mode="nearest")
     nyquist = 0.5 * fps
     if cfg.lowpass_hz < nyquist:
+        from scipy.signal import butter, filtfilt  # here: scipy.signal alone takes 0.7 s to import
+
         b, a = butter(4, cfg.lowpass_hz / nyquist)
         pad = min(3 * max(len(a), len(b)), out.shape[0] - 1)
         if pad > 0:
