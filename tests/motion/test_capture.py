@@ -243,6 +243,7 @@ def training_spec(cmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> di
     the cache in a fresh folder."""
     import contextlib
     import io
+    import logging
     import os
 
     from lwbc.train.run import resolve_motions
@@ -255,10 +256,13 @@ def training_spec(cmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> di
     old = os.environ.get("LWBC_CACHE")
     os.environ["LWBC_CACHE"] = str(tmp_path_factory.mktemp("cache"))
     stderr = io.StringIO()
+    handler = logging.StreamHandler(stderr)  # the stages report through logging; the command line prints it
+    logging.getLogger("lwbc").addHandler(handler)
     try:
         with contextlib.redirect_stderr(stderr):
             clips, ident = resolve_motions(f"bvh:{folder}")
     finally:
+        logging.getLogger("lwbc").removeHandler(handler)
         if old is None:
             os.environ.pop("LWBC_CACHE")
         else:
