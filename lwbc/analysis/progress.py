@@ -86,6 +86,8 @@ def snapshot_row(eval_dir: str | Path, history: list[dict], steps_per_iteration:
             "success_easy": by.get("easy", {}).get("success", {}).get("mean", float("nan")),
             "success_hard": by.get("hard", {}).get("success", {}).get("mean", float("nan")),
             "quality": agg["overall"]["motion_quality"]["mean"],
+            "motions": Path(str(summary.get("motions", ""))).name or "?",
+            "episodes": int(agg["overall"]["success"].get("n", 0)),
             "failures": failures_cell({k: v for k, v in agg.get("failure_reasons", {}).items()
                                        if isinstance(v, dict) and "count" in v})}
 
@@ -112,11 +114,12 @@ def write_progress_page(run_dir: str | Path, eval_dirs: list[str], out_dir: str 
              f"action std {last.get('Policy/mean_std', float('nan')):.2f}", "",
              "![learning curve against CPU-hours](progress_curve.png)", "",
              "Success-rule progress (`lwbc eval tracking` on a checkpoint exported from the run's state):", "",
-             "| iteration | CPU-hours | env steps | success | easy | hard | paper motion quality | failures |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| iteration | CPU-hours | env steps | evaluated on (episodes) | success | easy | hard | "
+             "paper motion quality | failures |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['iteration']} | {r['cpu_h']:.2f} | {r['env_steps'] / 1e6:.1f} M | "
-                     f"{100 * r['success']:.1f} % | {100 * r['success_easy']:.1f} % | {100 * r['success_hard']:.1f} % | "
+                     f"{r.get('motions', '?')} ({r.get('episodes', '?')}) | {100 * r['success']:.1f} % | {100 * r['success_easy']:.1f} % | {100 * r['success_hard']:.1f} % | "
                      f"{r['quality']:.3f} | {r['failures']} |")
     page = out / "progress.md"
     page.write_text("\n".join(lines) + "\n")

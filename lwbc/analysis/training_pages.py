@@ -5,6 +5,7 @@ result folder (nothing is re-run)."""
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 from typing import Any
@@ -54,7 +55,9 @@ def write_teacher_report(run_dir: str | Path, eval_dir: str | Path, out_dir: str
     total_steps = sum(s["env_steps"] for s in stages)
     total_h = sum(s["compute_h"] for s in stages)
     config = run["config"]
-    lines = ["# Teacher: PPO motion tracking on the built-in library", ""]
+    motions = (run.get("motions") or config.get("motions") or "").strip()
+    lines = [f"# Teacher: PPO motion tracking ({config['task'].get('preset', 'paper')} preset"
+             + (f", motions `{motions}`)" if motions else ")"), ""]
     if shipped:
         lines += [f"Shipped as `{shipped}` (`--policy teacher` anywhere a checkpoint is asked for).", ""]
     lines += [f"- training: {run['iteration']} PPO iterations, {total_steps:,} environment steps, "
@@ -76,14 +79,19 @@ def write_teacher_report(run_dir: str | Path, eval_dir: str | Path, out_dir: str
               "| quantity | first 50 | last 50 |", "|---|---|---|"]
     labels = {"Reward/keypoint_tracking": "keypoint tracking reward per step",
               "Reward/joint_tracking": "joint tracking reward per step",
+              "Reward/body_pos": "body position tracking kernel per step",
+              "Reward/anchor_pos": "anchor position tracking kernel per step",
               "Reward/termination": "terminations per world-step",
               "Episode/length_s": "finished-episode length (s)",
               "Loss/entropy": "policy entropy", "Curriculum/level": "curriculum level (share of hard clips)"}
     for key, first, last in window_means(run["history"], list(labels)):
-        lines.append(f"| {labels[key]} | {first:.4g} | {last:.4g} |")
+        if math.isfinite(first) or math.isfinite(last):  # a preset without the term logs none
+            lines.append(f"| {labels[key]} | {first:.4g} | {last:.4g} |")
     lines += _tracking_sections(summary, [policy], baseline="test:reference")
     lines += ["", f"Targets (issue): {TEACHER_TARGETS}."]
-    extra = [(name, title) for name, title in (("ab.md", "A/B of the teacher presets at equal CPU time"),
+    extra = [(name, title) for name, title in (("shipped.md", "the shipped teacher against the targets, a "
+                                                               "filmstrip and what still fails"),
+                                               ("ab.md", "A/B of the teacher presets at equal CPU time"),
                                                ("progress.md", "the next teacher's run in progress"))
              if (out / name).is_file()]
     if extra:

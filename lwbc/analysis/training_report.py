@@ -62,7 +62,7 @@ def read_run(run_dir: str | Path) -> dict[str, Any]:
     return {"path": path, "format": state.get("format"), "iteration": int(state["iteration"]),
             "history": json.loads(state["history_json"]), "config": json.loads(state["config_json"]),
             "parents": json.loads(state.get("parents_json", "[]")),
-            "encoder": json.loads(state.get("encoder_json", "null"))}
+            "encoder": json.loads(state.get("encoder_json", "null")), "motions": str(state.get("motions", ""))}
 
 
 def read_training_history(run_dir: str | Path) -> tuple[list[dict], dict]:
