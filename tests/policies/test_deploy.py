@@ -105,18 +105,19 @@ def test_rsl_rl_layout_loads_in_on_policy_runner(tmp_path: Path) -> None:
     assert main(["export", "--policy", "teacher", "--rsl-rl", str(out)]) == 0
     saved = torch.load(out, weights_only=False)
     assert {"actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter", "infos"} <= set(saved)
+    width = int(saved["actor_state_dict"]["mlp.0.weight"].shape[1])  # teacher state + the contract's reference
 
     class Env:
         num_envs, num_actions, device, cfg, max_episode_length = 1, 27, "cpu", {}, 1
         episode_length_buf = torch.zeros(1, dtype=torch.long)
 
         def get_observations(self) -> TensorDict:
-            return TensorDict({"policy": torch.zeros(1, 316)}, batch_size=[1])
+            return TensorDict({"policy": torch.zeros(1, width)}, batch_size=[1])
 
     runner = OnPolicyRunner(Env(), json.loads(saved["infos"]["runner_cfg"]), log_dir=None, device="cpu")
     infos = runner.load(str(out))
     assert "critic" in infos["note"]
-    obs = torch.randn(4, 316)
+    obs = torch.randn(4, width)
     with torch.inference_mode():
         got = runner.get_inference_policy()(TensorDict({"policy": obs}, batch_size=[4]))
     module = ex.build_module(*read_checkpoint("teacher"))

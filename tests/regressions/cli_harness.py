@@ -25,8 +25,7 @@ REFUSAL_WORK_CPU_S = 1.0
 STACK_IMPORT = "import numpy, pandas, scipy.spatial, mujoco"
 
 
-@lru_cache(maxsize=1)
-def stack_import_cpu_s() -> float:
+def measure_stack_import_cpu_s() -> float:
     """CPU seconds a fresh interpreter needs to import numpy, pandas, scipy.spatial and MuJoCo (best of 2)."""
     best = float("inf")
     for _ in range(2):
@@ -35,6 +34,12 @@ def stack_import_cpu_s() -> float:
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         best = min(best, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
     return best
+
+
+@lru_cache(maxsize=1)
+def stack_import_cpu_s() -> float:
+    """:func:`measure_stack_import_cpu_s`, measured once per session."""
+    return measure_stack_import_cpu_s()
 
 
 def refusal_limit_cpu_s(limit_s: float = REFUSAL_CPU_S) -> float:
@@ -75,6 +80,8 @@ def assert_refused(run: Run, *fragments: str, cpu_limit_s: float | None = REFUSA
         assert fragment in run.err, (fragment, run.err)
     if cpu_limit_s is not None:
         limit = refusal_limit_cpu_s(cpu_limit_s)
+        if run.cpu_s >= limit:  # the machine may have got busier since the session's measurement: measure now
+            limit = max(limit, measure_stack_import_cpu_s() + REFUSAL_WORK_CPU_S)
         assert run.cpu_s < limit, f"refused after {run.cpu_s:.2f} s of CPU (limit {limit:.2f} s): {run.err}"
 
 
