@@ -161,16 +161,9 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
             raise LwbcError(f"{trainer.out_dir} already holds a run (latest {latest.name}); "
                             "pass --resume or a new --out")
         elif init_from is not None:
-            from lwbc.train.states import latest_state
+            from lwbc.train.states import resolve_init_from
 
-            source = Path(init_from)
-            if source.is_dir():
-                newest = latest_state(source)
-                if newest is None:
-                    raise LwbcError(f"--init-from {source}: no training state in it (no checkpoints/latest.txt)")
-                source = newest
-            if not source.is_file():
-                raise LwbcError(f"--init-from {source}: no such training state")
+            source = resolve_init_from(init_from)
             trainer.warm_start(source)
             log.info(f"warm-started from {source} at iteration {trainer.iteration}")
         history = trainer.train(iterations) if cpu_budget_s is None else trainer.train(iterations,
