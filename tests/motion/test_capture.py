@@ -24,11 +24,11 @@ from lwbc.motion.capture_balance import (
     second_difference,
 )
 from lwbc.motion.contact import SoleGeometry, contact_targets, yaw_pitch_frames
-from lwbc.motion.lm import integrate_qpos
 from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
 from lwbc.motion.scaling import ORI_TARGETS, POS_TARGETS, foot_frames
 from lwbc.motion.skeleton import JOINT_INDEX
 from tests.motion.test_retarget import random_qpos, targets_from_robot
+from fd_jacobian import numeric_data_jacobian
 
 FPS = 50.0
 
@@ -167,14 +167,7 @@ def test_floor_and_hip_yaw_rows_have_exact_jacobians() -> None:
     below = kin.foot_points_w[..., 2] < 0
     assert below.any() and f0.shape[1] == 3 * len(POS_TARGETS) + 3 * len(ORI_TARGETS) + 2 + below[0].size
     jac = rt.data_jacobian(kin, targets, err)
-    eps = 1e-6
-    numeric = np.zeros_like(jac)
-    for k in range(rt.nv):
-        step = np.zeros((3, rt.nv))
-        step[:, k] = eps
-        f_plus, _ = rt.residuals(rt.kinematics(integrate_qpos(qpos, step)), targets)
-        f_minus, _ = rt.residuals(rt.kinematics(integrate_qpos(qpos, -step)), targets)
-        numeric[:, :, k] = (f_plus - f_minus) / (2 * eps)
+    numeric = numeric_data_jacobian(rt, qpos, targets)
     assert np.max(np.abs(jac - numeric)) < 1e-4 * max(1.0, np.abs(numeric).max())
 
 

@@ -20,6 +20,7 @@ from lwbc.motion.scaling import (
     ORI_TARGETS, POS_TARGETS, RetargetTargets, ScaleFactors, ground_offsets, make_targets, resample,
 )
 from lwbc.motion.skeleton import JOINT_INDEX, HumanMotion
+from fd_jacobian import numeric_data_jacobian
 
 
 @pytest.fixture(scope="module")
@@ -66,14 +67,7 @@ def test_data_jacobian_matches_finite_differences(retargeter: G1Retargeter) -> N
     kin = rt.kinematics(qpos, jacobians=True)
     f0, err = rt.residuals(kin, targets)
     jac = rt.data_jacobian(kin, targets, err)
-    eps = 1e-6
-    numeric = np.zeros_like(jac)
-    for k in range(rt.nv):
-        step = np.zeros((3, rt.nv))
-        step[:, k] = eps
-        f_plus, _ = rt.residuals(rt.kinematics(integrate_qpos(qpos, step)), targets)
-        f_minus, _ = rt.residuals(rt.kinematics(integrate_qpos(qpos, -step)), targets)
-        numeric[:, :, k] = (f_plus - f_minus) / (2 * eps)
+    numeric = numeric_data_jacobian(rt, qpos, targets)
     assert np.max(np.abs(jac - numeric)) < 1e-5 * max(1.0, np.abs(numeric).max())
 
 
