@@ -236,9 +236,9 @@ def training_spec(cmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> di
     the cache in a fresh folder."""
     import contextlib
     import io
-    import logging
     import os
 
+    from lwbc.cli.output import show_progress
     from lwbc.train.run import resolve_motions
 
     folder = tmp_path_factory.mktemp("cmu_pair")
@@ -249,13 +249,11 @@ def training_spec(cmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> di
     old = os.environ.get("LWBC_CACHE")
     os.environ["LWBC_CACHE"] = str(tmp_path_factory.mktemp("cache"))
     stderr = io.StringIO()
-    handler = logging.StreamHandler(stderr)  # the stages report through logging; the command line prints it
-    logging.getLogger("lwbc").addHandler(handler)
+    show_progress()  # the stages report through logging; the command line routes it to stderr once per process
     try:
         with contextlib.redirect_stderr(stderr):
             clips, ident = resolve_motions(f"bvh:{folder}")
     finally:
-        logging.getLogger("lwbc").removeHandler(handler)
         if old is None:
             os.environ.pop("LWBC_CACHE")
         else:
