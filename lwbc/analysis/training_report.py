@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from lwbc.errors import LwbcError
-from lwbc.train.states import latest_state
+from lwbc.train.states import latest_state, unpack_history
 
 CURVE_KEYS = (
     ("Reward/keypoint_tracking", "keypoint tracking (per step)"),
@@ -60,7 +60,7 @@ def read_run(run_dir: str | Path) -> dict[str, Any]:
     except Exception as error:
         raise LwbcError(f"{path}: not a readable training state ({error})") from None
     return {"path": path, "format": state.get("format"), "iteration": int(state["iteration"]),
-            "history": json.loads(state["history_json"]), "config": json.loads(state["config_json"]),
+            "history": unpack_history(state), "config": json.loads(state["config_json"]),
             "parents": json.loads(state.get("parents_json", "[]")),
             "encoder": json.loads(state.get("encoder_json", "null")), "motions": str(state.get("motions", ""))}
 

@@ -4,14 +4,39 @@ here (:func:`write_state`: atomic, then the marker, then the oldest beyond ``kee
 
 from __future__ import annotations
 
+import json
 import os
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
 from lwbc.errors import LwbcError
 
 LATEST_MARKER = "latest.txt"
+
+HISTORY_KEY = "history_zjson"
+"""Where a version-2 training state keeps its per-iteration log: zlib-compressed JSON as a uint8
+tensor. A long run logs about 1.8 kB of JSON per iteration, which as plain text made the log the
+largest and only growing part of the state (8.2 MB of 19.8 MB after 4,650 iterations); compressed
+it is about a fifth of that, and it stays lossless (a resumed run carries the exact log)."""
+LEGACY_HISTORY_KEY = "history_json"
+"""Version 1 kept the log as plain JSON text."""
+
+
+def pack_history(rows: list[dict[str, Any]]) -> Any:
+    """The per-iteration log as a version-2 state stores it (:data:`HISTORY_KEY`)."""
+    import torch
+
+    packed = zlib.compress(json.dumps(rows).encode(), 6)
+    return torch.frombuffer(bytearray(packed), dtype=torch.uint8)
+
+
+def unpack_history(state: dict[str, Any]) -> list[dict[str, Any]]:
+    """The per-iteration log of a training state of either version."""
+    if HISTORY_KEY in state:
+        return json.loads(zlib.decompress(state[HISTORY_KEY].numpy().tobytes()).decode())
+    return json.loads(state[LEGACY_HISTORY_KEY])
 
 
 def state_path(run_dir: str | Path, iteration: int) -> Path:

@@ -70,8 +70,9 @@ from lwbc.tasks.tracking import TaskCfg, TrackingTask
 from lwbc.text.encoders import TextEncoder
 from lwbc.train.buffer import ExperienceBuffer, FieldSpec
 from lwbc.train.relative import RelativeTracker
-from lwbc.train.states import latest_state, state_path, write_state
+from lwbc.train.states import latest_state, pack_history, state_path, unpack_history, write_state
 from lwbc.train.student_cfg import (  # noqa: F401 (named here too)
+    READABLE_TRAIN_STATE_VERSIONS,
     TRAIN_STATE_FORMAT,
     TRAIN_STATE_VERSION,
     StudentTrainCfg,
@@ -318,7 +319,7 @@ class StudentTrainer:
             "numpy_rng_json": json.dumps(self.rng.bit_generator.state),
             "config_json": json.dumps(cfg_to_json(self.cfg)), "encoder_json": json.dumps(self.encoder.describe()),
             "teacher_digest": self.teacher_digest, "motions": self.motions_id,
-            "history_json": json.dumps(self.log_history),
+            "history_zjson": pack_history(self.log_history),
         }
         return write_state(self.checkpoint_path(self.iteration), state, self.cfg.keep_checkpoints)
 
@@ -329,9 +330,10 @@ class StudentTrainer:
             state = torch.load(path, weights_only=True)
         except Exception as error:
             raise LwbcError(f"{path}: not a readable student training state ({error})") from None
-        if state.get("format") != TRAIN_STATE_FORMAT or state.get("version") != TRAIN_STATE_VERSION:
+        if state.get("format") != TRAIN_STATE_FORMAT or state.get("version") not in READABLE_TRAIN_STATE_VERSIONS:
             raise LwbcError(f"{path}: training state {state.get('format')!r} version {state.get('version')!r}; "
-                            f"this lwbc reads {TRAIN_STATE_FORMAT!r} version {TRAIN_STATE_VERSION}")
+                            f"this lwbc reads {TRAIN_STATE_FORMAT!r} versions "
+                            f"{', '.join(map(str, READABLE_TRAIN_STATE_VERSIONS))}")
         saved_encoder = json.loads(state["encoder_json"])
         if saved_encoder != self.encoder.describe():
             raise LwbcError(f"{path}: the run was trained with text encoder {saved_encoder['id']!r} "
@@ -357,7 +359,7 @@ class StudentTrainer:
         self.buffer.load_state_dict({k: v.numpy() for k, v in state["buffer"].items()})
         self.rng.bit_generator.state = json.loads(state["numpy_rng_json"])
         self.iteration = int(state["iteration"])
-        self.log_history = json.loads(state["history_json"])
+        self.log_history = unpack_history(state)
 
     def export_policy(self, path: str | os.PathLike[str]) -> Path:
         """Write the student as a self-describing ``cvae`` / ``mlp`` checkpoint (``load_policy`` reads it)."""

@@ -32,9 +32,10 @@ import torch
 from lwbc.errors import LwbcError, short_reason
 from lwbc.tasks.tracking import TrackingTask
 from lwbc.train import distributed
-from lwbc.train.states import latest_state, state_path, write_state
+from lwbc.train.states import latest_state, pack_history, state_path, unpack_history, write_state
 from lwbc.train.teacher_cfg import (  # noqa: F401 (named here too)
     LEGACY_DEFAULTS,
+    READABLE_TRAIN_STATE_VERSIONS,
     TRAIN_STATE_VERSION,
     TeacherTrainCfg,
     _learning_config,
@@ -142,7 +143,7 @@ class TeacherTrainer:
             "iteration": self.iteration, "alg": self.runner.alg.save(),
             "learning_rate": float(self.runner.alg.learning_rate), **ranks[0],
             "config_json": json.dumps(cfg_to_json(self.cfg)), "motions": self.motions_id,
-            "history_json": json.dumps(self.history), "parents_json": json.dumps(self.parents),
+            "history_zjson": pack_history(self.history), "parents_json": json.dumps(self.parents),
             "world_size": self.dist.world_size, "ranks": ranks[1:],
         }
         return write_state(path, state, self.keep_checkpoints)
@@ -157,9 +158,9 @@ class TeacherTrainer:
             kind = "a policy checkpoint" if isinstance(state, dict) and "lwbc_meta_json" in state else "not one"
             raise LwbcError(f"{path}: not a teacher training state ({kind}); give a run folder or its "
                             "checkpoints/train_*.pt written by `lwbc train teacher`")
-        if state.get("version") != TRAIN_STATE_VERSION:
+        if state.get("version") not in READABLE_TRAIN_STATE_VERSIONS:
             raise LwbcError(f"{path}: teacher training state version {state.get('version')!r}, "
-                            f"this lwbc reads version {TRAIN_STATE_VERSION}")
+                            f"this lwbc reads versions {', '.join(map(str, READABLE_TRAIN_STATE_VERSIONS))}")
         return state
 
     def _read_shared(self, path: Path) -> dict:
@@ -213,7 +214,7 @@ class TeacherTrainer:
             self.task.set_state({k: v.numpy() for k, v in mine["task_arrays"].items()}, mine["task_json"])
             self.env._obs = mine["obs"]
         self.iteration = int(state["iteration"])
-        self.history = json.loads(state["history_json"])
+        self.history = unpack_history(state)
 
     def latest_checkpoint(self) -> Path | None:
         """The newest training state in ``out_dir``, if any (rank 0's answer on every rank)."""

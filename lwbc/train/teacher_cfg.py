@@ -8,7 +8,10 @@ from dataclasses import asdict, dataclass, field
 
 from lwbc.tasks.tracking import TaskCfg, make_task_cfg
 
-TRAIN_STATE_VERSION = 1
+TRAIN_STATE_VERSION = 2
+READABLE_TRAIN_STATE_VERSIONS = (1, 2)
+"""Version 2 stores the per-iteration log compressed (:func:`lwbc.train.states.pack_history`);
+version-1 states (plain JSON log) still load and resume."""
 
 
 @dataclass(frozen=True)

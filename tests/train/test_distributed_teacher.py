@@ -17,6 +17,7 @@ import torch
 
 from lwbc.errors import LwbcError
 from lwbc.train import distributed
+from lwbc.train.states import unpack_history
 
 RUN_TIMEOUT_S = 600
 
@@ -65,7 +66,7 @@ def test_two_ranks_stay_in_sync_and_rank_zero_resumes_on_one_process(motions, tm
     assert len(json_lines) == 1 and json.loads(json_lines[0])["iterations"] == 3  # rank 0 alone printed
     state = _state(out, 3)
     assert state["world_size"] == 2 and len(state["ranks"]) == 1
-    history = json.loads(state["history_json"])
+    history = unpack_history(state)
     assert [row["iteration"] for row in history] == [1, 2, 3]
     for row in history:
         assert len(row["param_digests"]) == 2 and row["param_digests"][0] == row["param_digests"][1]
@@ -83,7 +84,7 @@ def test_two_ranks_stay_in_sync_and_rank_zero_resumes_on_one_process(motions, tm
     assert "resuming a 2-process training state on 1" in resumed.stderr
     after = _state(out, 4)
     assert after["world_size"] == 1 and after["ranks"] == []
-    assert [row["iteration"] for row in json.loads(after["history_json"])] == [1, 2, 3, 4]
+    assert [row["iteration"] for row in unpack_history(after)] == [1, 2, 3, 4]
 
 
 def test_a_resume_with_another_number_of_worlds_is_one_error_line(motions, tmp_path) -> None:

@@ -116,3 +116,32 @@ def test_a_warm_start_carries_weights_and_history_under_new_ppo_settings(tiny_cl
     with pytest.raises(LwbcError, match="network"):
         other.warm_start(parent.latest_checkpoint())
     other.close()
+
+
+def test_a_version_1_state_with_a_plain_json_log_still_resumes(tiny_clips, tmp_path) -> None:
+    """States written before the log was compressed keep loading: same log, same iteration."""
+    import json
+
+    from lwbc.train.states import HISTORY_KEY, LEGACY_HISTORY_KEY, pack_history, unpack_history
+
+    a = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "a", "tiny")
+    a.train(2, progress=False)
+    path = a.latest_checkpoint()
+    a.close()
+    state = torch.load(path, weights_only=True)
+    assert state["version"] == 2 and HISTORY_KEY in state and LEGACY_HISTORY_KEY not in state
+    log = unpack_history(state)
+    assert [row["iteration"] for row in log] == [1, 2]
+    # lossless, and much smaller than the text it replaces once the log is long
+    long_log = log * 500
+    assert unpack_history({HISTORY_KEY: pack_history(long_log)}) == long_log
+    assert pack_history(long_log).numel() < len(json.dumps(long_log)) / 4
+    old = {k: v for k, v in state.items() if k != HISTORY_KEY}
+    old.update(version=1, **{LEGACY_HISTORY_KEY: json.dumps(log)})
+    torch.save(old, path)
+    b = TeacherTrainer(_cfg(), tiny_clips, tmp_path / "a", "tiny")
+    b.load(path)
+    assert b.iteration == 2 and b.history == log
+    b.train(3, progress=False)
+    assert [row["iteration"] for row in b.history] == [1, 2, 3]
+    b.close()
