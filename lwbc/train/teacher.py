@@ -185,8 +185,8 @@ class TeacherTrainer:
         """Continue another run's training state under this run's (different) PPO settings.
 
         Networks, observation normalisers, optimiser and learning rate, iteration count and
-        history carry over, and so do the simulator and curriculum when the task configuration is
-        the same; the parent's checkpoint, iteration and configuration are recorded in
+        history carry over, and so does the regularisers' phase-in (the env steps taken); the simulator
+        and curriculum carry over when the task configuration is the same; the parent's checkpoint, iteration and configuration are recorded in
         ``parents`` (saved with every state and exported with the policy).
         """
         path = Path(path)
@@ -213,6 +213,10 @@ class TeacherTrainer:
         if task and mine is not None:
             self.task.set_state({k: v.numpy() for k, v in mine["task_arrays"].items()}, mine["task_json"])
             self.env._obs = mine["obs"]
+        elif mine is not None:
+            # the regularisers' phase-in follows the policy's experience, not the run folder: a warm
+            # start onto another task or library must not drop a trained policy back to 10 % penalties
+            self.task.env_steps_total = int(json.loads(mine["task_json"]).get("env_steps_total", 0))
         self.iteration = int(state["iteration"])
         self.history = unpack_history(state)
 

@@ -102,6 +102,11 @@ def test_a_warm_start_carries_weights_and_history_under_new_ppo_settings(tiny_cl
     child = TeacherTrainer(changed, tiny_clips, tmp_path / "child", "tiny")
     child.warm_start(parent.latest_checkpoint())
     assert child.iteration == 2 and len(child.history) == 2
+    # onto another library the worlds start afresh, but the penalties' phase-in does not start over
+    other = TeacherTrainer(changed, tiny_clips, tmp_path / "other", "another library")
+    other.warm_start(parent.latest_checkpoint())
+    assert other.task.env_steps_total == 2 * 8 * 4 and other.task.regulariser_scale == child.task.regulariser_scale
+    other.close()
     for key, value in child.runner.alg.actor.state_dict().items():
         assert torch.equal(value, weights[key]), key
     assert child.parents[-1]["iteration"] == 2 and child.parents[-1]["config"]["entropy_coef"] == 0.001
