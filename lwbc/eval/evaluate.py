@@ -31,12 +31,11 @@ import pandas as pd
 from lwbc.errors import LwbcError, choices_message
 from lwbc.eval.policies import EvalPolicy, load_eval_policy
 from lwbc.eval.provenance import package_versions
+from lwbc.eval.results import SUMMARY_FORMAT_VERSION
 from lwbc.eval.stats import BOOTSTRAP_SEED, CONFIDENCE, NUM_RESAMPLES, bootstrap_mean_ci, paired_difference
 from lwbc.eval.suite import SuiteCfg, load_suite
 
 log = logging.getLogger(__name__)
-
-SUMMARY_FORMAT_VERSION = 1
 
 
 def read_commands_file(path: str) -> list[str]:

@@ -45,6 +45,9 @@ DEFAULT_COMMANDS: tuple[tuple[str, str], ...] = (
     ("a person waves the right hand", "raise_right"), ("a person claps", "clap"),
     ("a person claps above the head", "clap"))
 LATENT_KEYS: tuple[str, ...] = ("mu", "command_index", "time_s", "commands", "categories", "mirror_of")
+LATENTS_FORMAT_VERSION = 1
+"""Written as the ``format_version`` array of every ``latents.npz``; files from before it was
+written hold the same arrays and read as version 1."""
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,7 @@ class Latents:
         """Write the arrays with ``np.savez`` (no pickles)."""
         out = Path(path)
         out.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(out, mu=self.mu.astype(np.float32), command_index=self.command_index.astype(np.int64),
+        np.savez(out, format_version=np.array(LATENTS_FORMAT_VERSION, np.int64), mu=self.mu.astype(np.float32), command_index=self.command_index.astype(np.int64),
                  time_s=self.time_s.astype(np.float64), commands=np.array(self.commands, dtype=str),
                  categories=np.array(self.categories, dtype=str), mirror_of=np.array(self.mirror_of, np.int64))
         return out
@@ -81,8 +84,12 @@ def read_latents(path: str | Path) -> Latents:
                 raise LwbcError(f"{path}: not a latents file: missing {', '.join(missing)} "
                                 f"(expected {', '.join(LATENT_KEYS)})")
             arrays = {k: data[k] for k in LATENT_KEYS}
+            version = int(data["format_version"]) if "format_version" in data.files else 1
     except (OSError, ValueError) as err:
         raise LwbcError(f"{path}: cannot read the latents file ({err})") from err
+    if version != LATENTS_FORMAT_VERSION:
+        raise LwbcError(f"{path}: latents format_version {version}; this lwbc reads format_version "
+                        f"{LATENTS_FORMAT_VERSION} (collect them again with lwbc tsne)")
     mu, idx, k = arrays["mu"], arrays["command_index"].astype(np.int64), len(arrays["commands"])
     if mu.ndim != 2 or idx.shape != (len(mu),) or arrays["time_s"].shape != (len(mu),):
         raise LwbcError(f"{path}: mu must be (M, Z) with command_index and time_s (M,), got {mu.shape}, "

@@ -38,6 +38,8 @@ LEGACY_CSV_COLUMNS: tuple[str, ...] = CSV_COLUMNS[:11]
 """Columns of files written before the experiments existed (read as ``tracking``, '')."""
 PRE_FAILURE_CSV_COLUMNS: tuple[str, ...] = CSV_COLUMNS[:11] + CSV_COLUMNS[13:]
 """Columns of files written before failure reasons were recorded."""
+SUMMARY_FORMAT_VERSION = 1
+"""The ``format_version`` of ``summary.json`` (files that do not state one are version 1)."""
 UNKNOWN_REASON = "unknown"
 """Failure reason of a failed episode read from a file that did not record reasons."""
 
@@ -189,9 +191,13 @@ def read_result(result_dir: str | Path) -> ResultFolder:
         raise LwbcError(f"{summary_path}: not valid JSON ({err})") from err
     if not isinstance(summary, dict) or "suite" not in summary or "policies" not in summary:
         raise LwbcError(f"{summary_path}: not a summary of lwbc eval (needs the keys 'suite' and 'policies')")
+    version = summary.get("format_version", SUMMARY_FORMAT_VERSION)  # the earliest summaries did not write it
+    if version != SUMMARY_FORMAT_VERSION:
+        raise LwbcError(f"{summary_path}: summary format_version {version!r}; this lwbc reads format_version "
+                        f"{SUMMARY_FORMAT_VERSION} (rerun the evaluation with this lwbc)")
     return ResultFolder(path, summary, read_result_rows(csv_path))
 
 
-__all__ = ["CSV_COLUMNS", "LEGACY_CSV_COLUMNS", "PRE_FAILURE_CSV_COLUMNS", "UNKNOWN_REASON", "episode_rows",
+__all__ = ["CSV_COLUMNS", "SUMMARY_FORMAT_VERSION", "LEGACY_CSV_COLUMNS", "PRE_FAILURE_CSV_COLUMNS", "UNKNOWN_REASON", "episode_rows",
            "file_stem", "episode_csv", "append_csv",
            "normalise_rows", "read_metrics_csv", "read_done", "ResultFolder", "read_result_rows", "read_result"]

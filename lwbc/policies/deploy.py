@@ -126,6 +126,9 @@ def read_deployment(onnx_path: str | os.PathLike[str]) -> dict[str, Any]:
             out[key] = json.loads(props[key])
         except json.JSONDecodeError:
             out[key] = props[key]
+    if out["deploy_format_version"] != DEPLOY_FORMAT_VERSION:
+        raise LwbcError(f"{path}: deployment metadata version {out['deploy_format_version']!r}; this lwbc reads "
+                        f"version {DEPLOY_FORMAT_VERSION} (re-export it with lwbc export)")
     return out
 
 

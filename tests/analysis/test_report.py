@@ -86,6 +86,20 @@ def test_report_has_paper_tables_side_by_side(built) -> None:
     assert "99.10 %" in text and "0.107" in text
 
 
+def test_a_summary_of_another_format_version_is_refused_in_one_line(tmp_path) -> None:
+    """summary.json states its format version; a summary of another version is named, not misread."""
+    import json
+
+    import pytest
+
+    folder = write_result(tmp_path / "r")
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["format_version"] == 1 and read_result(folder).summary == summary
+    (folder / "summary.json").write_text(json.dumps({**summary, "format_version": 2}))
+    with pytest.raises(LwbcError, match="summary format_version 2; this lwbc reads format_version 1"):
+        read_result(folder)
+
+
 def test_unseen_table_means_and_ci_from_rows(tmp_path) -> None:
     """Ours are the episodes' mean motion quality per category, as percent with a CI around it."""
     table = unseen_commands_table(read_result(write_result(tmp_path / "r")))

@@ -65,6 +65,20 @@ def test_latents_roundtrip_and_bad_file(tmp_path) -> None:
         read_latents(tmp_path / "bad.npz")
 
 
+def test_latents_carry_a_format_version_and_other_versions_are_refused(tmp_path) -> None:
+    """New files state version 1, files from before the version was written read as 1, a later version
+    fails with one line."""
+    path = _clustered(0.2).save(tmp_path / "l.npz")
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    assert int(arrays["format_version"]) == 1
+    np.savez(tmp_path / "old.npz", **{k: v for k, v in arrays.items() if k != "format_version"})
+    assert read_latents(tmp_path / "old.npz").commands == _clustered(0.2).commands
+    np.savez(tmp_path / "new.npz", **{**arrays, "format_version": np.array(2)})
+    with pytest.raises(LwbcError, match="latents format_version 2; this lwbc reads format_version 1"):
+        read_latents(tmp_path / "new.npz")
+
+
 def test_tsne_from_result_folder(tmp_path, capsys) -> None:
     """lwbc tsne on a result folder reads its latents.npz and writes the PNG with structure numbers."""
     folder = write_result(tmp_path / "r")

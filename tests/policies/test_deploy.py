@@ -16,6 +16,7 @@ from lwbc.cli import main
 from lwbc.policies import export as ex
 from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
 from lwbc.policies.loading import load_policy
+from lwbc.errors import LwbcError
 from lwbc.policies.deploy import DEPLOY_KEYS, read_deployment
 from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
 from lwbc.robot.g1 import make_g1_cfg, pd_gains
@@ -57,6 +58,19 @@ def test_metadata_has_every_deployment_key(cvae_onnx: Path) -> None:
     assert sum(n for _, n in dep["observation_layouts"]["proprio"]) == 90
     assert dep["history"]["steps"] == 20 and dep["history"]["stride_control_steps"] == 5
     assert dep["text_encoder"] == meta["text_encoder"]["id"] and "outside the graph" in dep["text_embedding"]
+
+
+def test_deployment_metadata_of_another_version_is_refused(cvae_onnx: Path, tmp_path: Path) -> None:
+    """A runtime must not guess at metadata whose meaning may have changed: another version is one line."""
+    import onnx
+
+    model = onnx.load(str(cvae_onnx))
+    for prop in model.metadata_props:
+        if prop.key == "deploy_format_version":
+            prop.value = "2"
+    onnx.save(model, str(tmp_path / "v2.onnx"))
+    with pytest.raises(LwbcError, match="deployment metadata version 2; this lwbc reads version 1"):
+        read_deployment(tmp_path / "v2.onnx")
 
 
 def test_gains_are_the_contract_leg_frequency_gains(tmp_path: Path) -> None:
