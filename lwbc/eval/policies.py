@@ -218,38 +218,10 @@ class StudentEval(EvalPolicy):
         return self.policy.latent()
 
 
-def _as_tuples(value: object) -> object:
-    return tuple(_as_tuples(v) for v in value) if isinstance(value, (list, tuple)) else value
-
-
-def check_contract(meta: dict[str, Any]) -> None:
-    """Raise unless the checkpoint's observation/action contract is the one this lwbc produces."""
-    from lwbc.policies.checkpoint import contract_of, make_contract
-
-    source = meta.get("source", "checkpoint")
-    got, want = contract_of(meta), make_contract()
-    needed = ("teacher_state", "reference") if meta["kind"] == "teacher" else ("proprio",)
-    checks: list[tuple[str, object, object]] = [("joint_names", got.joint_names, want.joint_names),
-                                               ("control_rate_hz", got.control_rate_hz, want.control_rate_hz)]
-    if meta["kind"] != "teacher":
-        checks += [("history_rate_hz", got.history_rate_hz, want.history_rate_hz),
-                   ("history_steps", got.history_steps, want.history_steps)]
-    from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS
-
-    for k in needed:
-        have = got.layouts.get(k)
-        if k == "reference" and _as_tuples(have) in [_as_tuples(v) for v in TEACHER_REFERENCE_LAYOUTS.values()]:
-            continue  # either teacher observation set: the task builds the one the contract names
-        checks.append((f"layouts.{k}", have, want.layouts[k]))
-    for what, have, expected in checks:
-        if _as_tuples(have) != _as_tuples(expected):
-            raise LwbcError(f"{source}: observation contract does not match this lwbc: {what} is {have}, "
-                            f"expected {expected} (the policy was trained for another observation layout)")
-
-
 def load_eval_policy(spec: str) -> EvalPolicy:
     """A checkpoint path, shipped name, ``.onnx`` export or test policy name as an :class:`EvalPolicy`."""
     from lwbc.policies.checkpoint import KINDS, read_checkpoint, resolve_checkpoint
+    from lwbc.policies.contract import check_contract
 
     if spec.startswith("test:"):
         classes = {"test:reference": ReferencePolicy, "test:stand": StillPolicy, "test:home": HomePolicy,
@@ -268,7 +240,7 @@ def load_eval_policy(spec: str) -> EvalPolicy:
         meta, state = read_checkpoint(path)
     if meta.get("kind") not in KINDS:
         raise LwbcError(f"{path}: " + choices_message("policy kind", meta.get("kind"), KINDS))
-    check_contract(meta)
+    check_contract(meta)  # before the text encoder loads: a mismatch is refused at once
     from lwbc.policies.loading import load_policy, policy_from_checkpoint  # torch and rsl-rl: only now
 
     def open_policy(encoder: Any = None) -> Any:
@@ -283,4 +255,4 @@ def load_eval_policy(spec: str) -> EvalPolicy:
 
 __all__ = ["TEST_POLICIES", "EvalPolicy", "ReferencePolicy", "HomePolicy", "KinematicPolicy", "reference_state",
            "TeacherEval", "StudentEval",
-           "check_contract", "load_eval_policy"]
+           "load_eval_policy"]

@@ -184,5 +184,34 @@ def contract_of(meta: Mapping[str, Any]) -> PolicyContract:
     return PolicyContract.from_dict(meta["contract"], f"{meta.get('source', 'checkpoint')}: contract")
 
 
+def _as_tuples(value: object) -> object:
+    return tuple(_as_tuples(v) for v in value) if isinstance(value, (list, tuple)) else value
+
+
+def check_contract(meta: Mapping[str, Any]) -> None:
+    """Raise unless the checkpoint's observation/action contract is one this lwbc produces.
+
+    Every loader that builds a runnable policy calls it (checkpoints, ONNX exports, the teacher a
+    student distils), so a policy trained for another joint order, rate or observation layout is
+    refused in one line instead of acting on misread observations."""
+    source = meta.get("source", "checkpoint")
+    got, want = contract_of(meta), make_contract()
+    needed = ("teacher_state", "reference") if meta["kind"] == "teacher" else ("proprio",)
+    checks: list[tuple[str, object, object]] = [("joint_names", got.joint_names, want.joint_names),
+                                               ("control_rate_hz", got.control_rate_hz, want.control_rate_hz)]
+    if meta["kind"] != "teacher":
+        checks += [("history_rate_hz", got.history_rate_hz, want.history_rate_hz),
+                   ("history_steps", got.history_steps, want.history_steps)]
+    for k in needed:
+        have = got.layouts.get(k)
+        if k == "reference" and _as_tuples(have) in [_as_tuples(v) for v in layout.TEACHER_REFERENCE_LAYOUTS.values()]:
+            continue  # either teacher observation set: the task builds the one the contract names
+        checks.append((f"layouts.{k}", have, want.layouts[k]))
+    for what, have, expected in checks:
+        if _as_tuples(have) != _as_tuples(expected):
+            raise LwbcError(f"{source}: observation contract does not match this lwbc: {what} is {have}, "
+                            f"expected {expected} (the policy was trained for another observation layout)")
+
+
 __all__ = ["DEFAULT_ACTION_SCALE", "ACTION_OFFSETS", "PolicyContract", "make_contract", "check_keys", "Policy",
-           "contract_of"]
+           "contract_of", "check_contract"]

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 from lwbc.errors import LwbcError
 from lwbc.policies.checkpoint import read_checkpoint
-from lwbc.policies.contract import Policy
+from lwbc.policies.contract import Policy, check_contract
 from lwbc.policies.students import CvaeStudent, MlpStudent, StudentCfg
 from lwbc.policies.teacher import TeacherActor, TeacherCfg
 
@@ -54,6 +54,7 @@ def policy_from_checkpoint(meta: Mapping[str, Any], state: Mapping[str, torch.Te
                            encoder: TextEncoder | None = None) -> Policy:
     """The :class:`Policy` of a checkpoint already read (:func:`lwbc.policies.checkpoint.read_checkpoint`),
     so a caller that checked its metadata does not read the file again."""
+    check_contract(meta)
     module = build_module(meta, state)
     if meta["kind"] == "teacher":
         from lwbc.policies.teacher import TeacherPolicy

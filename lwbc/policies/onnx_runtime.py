@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.policies.contract import contract_of
+from lwbc.policies.contract import check_contract, contract_of
 from lwbc.policies.students import StudentPolicyBase
 from lwbc.policies.teacher import TeacherPolicyBase
 from lwbc.text.encoders import TextEncoder
@@ -96,6 +96,7 @@ def load_onnx_policy(onnx_path: str | os.PathLike[str], encoder: TextEncoder | N
                      threads: int = 1) -> OnnxStudentPolicy | OnnxTeacherPolicy:
     """An exported file as a Policy of its kind."""
     meta = read_onnx_meta(onnx_path)
+    check_contract(meta)
     if meta["kind"] == "teacher":
         if encoder is not None:
             raise LwbcError(f"{onnx_path}: the teacher takes no text encoder")

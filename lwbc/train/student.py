@@ -58,6 +58,7 @@ import torch
 
 from lwbc.errors import LwbcError
 from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
+from lwbc.policies.contract import check_contract
 from lwbc.policies.loading import build_module
 from lwbc.policies.students import (
     CvaeStudent,
@@ -92,6 +93,7 @@ def load_teacher(path: str | os.PathLike[str], action_scale_rad: float,
     if meta["kind"] != "teacher":
         raise LwbcError(f"{meta['source']}: is a {meta['kind']} checkpoint; --teacher needs a teacher "
                         "checkpoint (the teacher.pt written by `lwbc train teacher`)")
+    check_contract(meta)
     param = str(meta.get("train_config", {}).get("action_parameterisation", ""))
     if not param.startswith("reference_joint_pos"):
         raise LwbcError(f"{meta['source']}: the teacher does not record a reference-residual action "

@@ -180,3 +180,28 @@ def test_meta_checks_encoder_dim() -> None:
     cfg = make_student_cfg("cvae", "compact", 384)
     with pytest.raises(LwbcError, match="'hashing:24' is 24-d but the cvae network takes 384-d"):
         make_meta("cvae", cfg.to_dict(), make_contract(), ENC)
+
+
+def _with_reversed_joints(source: str, out: Path) -> Path:
+    """The checkpoint ``source`` with its contract's joint order reversed (another robot wiring)."""
+    blob = torch.load(ckpt.resolve_checkpoint(source), weights_only=True)
+    meta = json.loads(blob[ckpt.META_KEY])
+    meta["contract"]["joint_names"] = meta["contract"]["joint_names"][::-1]
+    blob[ckpt.META_KEY] = json.dumps(meta)
+    torch.save(blob, out)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["teacher", "cvae"])
+def test_every_loader_refuses_another_joint_order(kind: str, tmp_path: Path) -> None:
+    """load_policy (lwbc run, the viewer, eval) and the student trainer's teacher loader check the
+    contract: a policy wired for another joint order is refused in one line, not run."""
+    from lwbc.train.student import load_teacher
+
+    bad = _with_reversed_joints(kind, tmp_path / f"{kind}.pt")
+    with pytest.raises(LwbcError, match="observation contract does not match this lwbc: joint_names"):
+        load_policy(bad)
+    if kind == "teacher":
+        with pytest.raises(LwbcError, match="observation contract does not match this lwbc: joint_names"):
+            load_teacher(bad, 0.25)
+    load_policy(kind)  # the shipped one passes

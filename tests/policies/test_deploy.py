@@ -156,3 +156,23 @@ def test_unwritable_export_path_is_one_line(tmp_path: Path, capsys: pytest.Captu
     assert main(["export", "--policy", "teacher", flag, str(blocker / name)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("lwbc: error:") and "cannot write" in err[0]
+
+
+def test_an_export_for_another_contract_is_refused_by_the_loader(cvae_onnx: Path, tmp_path: Path) -> None:
+    """An ONNX file is a policy like a checkpoint: its stored contract is checked before it runs."""
+    import json
+
+    import onnx
+
+    from lwbc.policies.loading import load_policy
+    from lwbc.policies.onnx_runtime import META_PROP
+
+    model = onnx.load(str(cvae_onnx))
+    for prop in model.metadata_props:
+        if prop.key == META_PROP:
+            meta = json.loads(prop.value)
+            meta["contract"]["history_steps"] = 10
+            prop.value = json.dumps(meta)
+    onnx.save(model, str(tmp_path / "h10.onnx"))
+    with pytest.raises(LwbcError, match="observation contract does not match this lwbc: history_steps is 10"):
+        load_policy(tmp_path / "h10.onnx")
