@@ -180,9 +180,9 @@ class TeacherEval(EvalPolicy):
 
     def targets(self, task: TrackingTask) -> np.ndarray:
         """The teacher's absolute targets: reference angles of the next step + scale x its raw output."""
-        obs = task.observation()
-        split = self.policy.meta["arch"]["state_dim"]
-        out = self.policy.act({"teacher_state": obs[:, :split], "reference": obs[:, split:],
+        from lwbc.policies.teacher import split_teacher_obs
+
+        out = self.policy.act({**split_teacher_obs(task.observation(), self.policy.meta["arch"]["state_dim"]),
                                "reference_joint_pos": task.next_reference_joint_pos()})
         return np.clip(np.asarray(out, np.float64), task.joint_lo, task.joint_hi)
 

@@ -36,6 +36,7 @@ from lwbc.policies.checkpoint import read_checkpoint
 from lwbc.policies.contract import contract_of
 from lwbc.policies.loading import build_module
 from lwbc.policies.onnx_runtime import META_PROP, _residual, io_names, open_session
+from lwbc.policies.teacher import teacher_obs_slices
 
 log = logging.getLogger(__name__)
 
@@ -108,9 +109,7 @@ def scale_to_normaliser(module: nn.Module, meta: Mapping[str, Any], sample: dict
         return
     mean, std = norm._mean.detach().numpy().reshape(-1), norm._std.detach().numpy().reshape(-1)
     if meta["kind"] == "teacher":
-        split = int(meta["arch"]["state_dim"])
-        keys = {"teacher_state": slice(0, split), "reference": slice(split, None)}
-        for key, part in keys.items():
+        for key, part in teacher_obs_slices(int(meta["arch"]["state_dim"])).items():
             sample[key] = (mean[part] + std[part] * sample[key]).astype(np.float32)
         return
     for key in ("history", "proprio"):

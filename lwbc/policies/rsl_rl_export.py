@@ -106,11 +106,12 @@ def export_rsl_rl(meta: Mapping[str, Any], state: Mapping[str, torch.Tensor], ou
         raise LwbcError(f"{meta.get('source')}: actor weights do not fit rsl-rl's MLPModel (unexpected "
                         f"{list(unexpected)}, missing {[k for k in missing if not k.startswith('distribution')]})")
     from lwbc.policies.loading import build_module
+    from lwbc.policies.teacher import split_teacher_obs
 
     module = build_module(meta, state)
     obs = torch.randn(8, module.cfg.obs_dim, generator=torch.Generator().manual_seed(0))
     with torch.inference_mode():
-        expected = module(obs[:, :module.cfg.state_dim], obs[:, module.cfg.state_dim:])
+        expected = module(**split_teacher_obs(obs, module.cfg.state_dim))
     diff = float((actor_mean(runner, obs) - expected).abs().max())
     if not diff <= 1e-6:
         raise LwbcError(f"{out}: rsl-rl's actor differs from the lwbc teacher by {diff:.3g}; not written")

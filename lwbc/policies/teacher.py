@@ -72,6 +72,17 @@ def make_teacher_cfg(**overrides: Any) -> TeacherCfg:
     return TeacherCfg(**overrides)
 
 
+def teacher_obs_slices(state_dim: int) -> dict[str, slice]:
+    """Where ``teacher_state`` and ``reference`` sit in the task's flat teacher observation (the
+    privileged state first): the one place that knows the order."""
+    return {"teacher_state": slice(0, state_dim), "reference": slice(state_dim, None)}
+
+
+def split_teacher_obs(obs: Any, state_dim: int) -> dict[str, Any]:
+    """The flat teacher observation (N, state + reference), numpy or torch, split by name."""
+    return {key: obs[..., part] for key, part in teacher_obs_slices(state_dim).items()}
+
+
 class TeacherActor(nn.Module):
     """Deterministic teacher actor: raw actions (B, 27) from state (B, 175) and reference (B, 141)."""
 

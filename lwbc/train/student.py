@@ -66,6 +66,7 @@ from lwbc.policies.students import (
     make_student,
     make_student_cfg,
 )
+from lwbc.policies.teacher import split_teacher_obs
 from lwbc.sim.observations import HistoryBuffer
 from lwbc.tasks.tracking import TaskCfg, TrackingTask
 from lwbc.text.encoders import TextEncoder
@@ -207,8 +208,7 @@ class StudentTrainer:
         with torch.inference_mode():
             raw_s = self.student(torch.from_numpy(self.history.array), torch.from_numpy(text),
                                  torch.from_numpy(proprio)).numpy()
-            split = self.teacher.cfg.state_dim
-            raw_t = self.teacher(teacher_obs[:, :split], teacher_obs[:, split:]).numpy()
+            raw_t = self.teacher(**split_teacher_obs(teacher_obs, self.teacher.cfg.state_dim)).numpy()
         targets_t = task.targets_from_action(raw_t.astype(np.float64))
         targets_s = self._offset + self._scale * raw_s.astype(np.float64)
         self.buffer.add(history=self.history.array, proprio=proprio, caption=self.world_caption.astype(np.int32),
