@@ -29,11 +29,11 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.eval import metrics as M
 from lwbc.eval.command_fidelity import ReferenceSignatures, SCORE_METRICS, CHECK_PREFIX, fidelity_values, \
     keypoint_signature
 from lwbc.eval.drive import StudentAdapter, experiment_rows, make_free_task, policy_controller, rollout, steps_for
 from lwbc.eval.fidelity import compare_signatures, family_of_clip, family_spec
+from lwbc.eval.metrics import compute_motion_quality, compute_success
 from lwbc.eval.policies import EvalPolicy, StudentEval
 from lwbc.eval.suite import CommandsCfg
 from lwbc.sim.randomization import RandomizationCfg
@@ -88,7 +88,7 @@ def _span_quality(trace, world: int, steps: int) -> float:
     """Pelvis-relative motion quality of the first ``steps`` steps of one world."""
     kp = trace.keypoint_pos_w[world, :steps] - trace.base_pos_w[world, :steps, None, :]
     kp_ref = trace.ref_keypoint_pos_w[world, :steps] - trace.ref_root_pos_w[world, :steps, None, :]
-    return M.compute_motion_quality(kp, kp_ref, trace.joint_pos[world, :steps], trace.ref_joint_pos[world, :steps])
+    return compute_motion_quality(kp, kp_ref, trace.joint_pos[world, :steps], trace.ref_joint_pos[world, :steps])
 
 
 def run_commands(cfg: CommandsCfg, clips: list, policy: EvalPolicy, seed: int, randomization: RandomizationCfg,
@@ -119,7 +119,7 @@ def run_commands(cfg: CommandsCfg, clips: list, policy: EvalPolicy, seed: int, r
         sig = keypoint_signature(trace.base_pos_w[w, :steps], trace.base_quat_wxyz[w, :steps],
                                  trace.keypoint_pos_w[w, :steps], trace.dt_s, trace.fallen[w, :steps])
         fid = compare_signatures(sig, references.signature(clip.name, steps, trace.dt_s), checks, clip.name)
-        values = {"motion_quality": _span_quality(trace, w, steps), "success": M.compute_success(fell)}
+        values = {"motion_quality": _span_quality(trace, w, steps), "success": compute_success(fell)}
         values.update(fidelity_values(fid, checks))
         survived = int(np.argmax(trace.fallen[w, :steps]) + 1) if fell else steps
         rows += experiment_rows(episode_id(clip.name, k, s), text, clip.name, str(clip.difficulty), s, text,

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lwbc.eval import metrics as M
+from lwbc.eval import metrics
 
 if TYPE_CHECKING:
     from lwbc.tasks.tracking import TrackingTask
@@ -66,9 +66,10 @@ class EpisodeBuffer:
                   "foot_vel": sim.foot_lin_vel_w, "foot_force": sim.foot_contact_force}
         for key, value in values.items():
             self.arrays[key][:, t] = value
-        return M.judge_step(M.is_fallen(sim.base_pos_w, sim.base_quat_w),
-                            M.mean_keypoint_distance_m(values["kp"], values["kp_ref"]),
-                            M.yaw_error_deg(values["quat"], values["quat_ref"]), sim_failed, self.with_reference)
+        return metrics.judge_step(metrics.is_fallen(sim.base_pos_w, sim.base_quat_w),
+                                  metrics.mean_keypoint_distance_m(values["kp"], values["kp_ref"]),
+                                  metrics.yaw_error_deg(values["quat"], values["quat_ref"]), sim_failed,
+                                  self.with_reference)
 
     def episode(self, world: int, steps: int) -> dict[str, np.ndarray]:
         """The first ``steps`` recorded steps of one world."""
@@ -79,39 +80,40 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
                     dt_s: float, push_count: int = 0) -> dict[str, float]:
     """The suite's metrics of one recorded episode (arrays with a leading time axis, keys of :class:`EpisodeBuffer`)."""
     kp, kp_ref, root, root_ref = rec["kp"], rec["kp_ref"], rec["root"], rec["root_ref"]
-    robot_contacts = M.compute_robot_contacts(rec["foot_force"])
+    robot_contacts = metrics.compute_robot_contacts(rec["foot_force"])
 
     def ref_contacts() -> np.ndarray:
-        return M.compute_reference_contacts(kp_ref[:, list(M.FOOT_KEYPOINTS)], dt_s)
+        return metrics.compute_reference_contacts(kp_ref[:, list(metrics.FOOT_KEYPOINTS)], dt_s)
 
     funcs: dict[str, Callable[[], float]] = {
-        "success": lambda: M.compute_success(failed),
-        "stability": lambda: M.compute_stability(failed, steps),
-        "motion_quality": lambda: M.compute_motion_quality(kp, kp_ref, rec["q"], rec["q_ref"]),
-        "keypoint_error_mm": lambda: M.compute_keypoint_error_mm(kp, kp_ref),
-        "keypoint_error_max_mm": lambda: M.compute_keypoint_error_mm(kp, kp_ref, reduce="max"),
-        "root_keypoint_error_mm": lambda: M.compute_root_relative_keypoint_error_mm(kp, kp_ref, root, root_ref),
-        "local_keypoint_error_mm": lambda: M.compute_local_keypoint_error_mm(kp, kp_ref, root, root_ref,
-                                                                             rec["quat"], rec["quat_ref"]),
-        "hand_error_mm": lambda: M.compute_keypoint_error_mm(kp, kp_ref, M.HAND_KEYPOINTS),
-        "foot_error_mm": lambda: M.compute_keypoint_error_mm(kp, kp_ref, M.FOOT_KEYPOINTS),
-        "root_pos_error_m": lambda: M.compute_root_position_error_m(root, root_ref),
-        "root_pos_error_max_m": lambda: M.compute_root_position_error_m(root, root_ref, reduce="max"),
-        "root_yaw_error_deg": lambda: M.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"]),
-        "root_yaw_error_max_deg": lambda: M.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"], reduce="max"),
-        "root_velocity_error_m_per_s": lambda: M.compute_root_velocity_error(root, root_ref, dt_s),
-        "travel_ratio": lambda: M.compute_travel_ratio(root, root_ref),
-        "final_yaw_error_deg": lambda: M.compute_final_yaw_error_deg(rec["quat"], rec["quat_ref"]),
-        "joint_error_rad": lambda: M.compute_joint_error_rad(rec["q"], rec["q_ref"]),
-        "velocity_error_m_per_s": lambda: M.compute_velocity_error(kp, kp_ref, dt_s),
-        "acceleration_error_m_per_s2": lambda: M.compute_acceleration_error(kp, kp_ref, dt_s),
-        "jerk_m_per_s3": lambda: M.compute_jerk(kp, dt_s),
-        "foot_sliding_m_per_s": lambda: M.compute_foot_sliding(rec["foot_vel"], rec["foot_force"]),
-        "single_support_share": lambda: M.compute_single_support_share(robot_contacts),
-        "ref_single_support_share": lambda: M.compute_single_support_share(ref_contacts()),
-        "touchdowns_per_s": lambda: M.compute_touchdowns_per_s(robot_contacts, dt_s),
-        "ref_touchdowns_per_s": lambda: M.compute_touchdowns_per_s(ref_contacts(), dt_s),
-        "contact_agreement": lambda: M.compute_contact_agreement(robot_contacts, ref_contacts()),
+        "success": lambda: metrics.compute_success(failed),
+        "stability": lambda: metrics.compute_stability(failed, steps),
+        "motion_quality": lambda: metrics.compute_motion_quality(kp, kp_ref, rec["q"], rec["q_ref"]),
+        "keypoint_error_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref),
+        "keypoint_error_max_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref, reduce="max"),
+        "root_keypoint_error_mm": lambda: metrics.compute_root_relative_keypoint_error_mm(kp, kp_ref, root, root_ref),
+        "local_keypoint_error_mm": lambda: metrics.compute_local_keypoint_error_mm(kp, kp_ref, root, root_ref,
+                                                                                   rec["quat"], rec["quat_ref"]),
+        "hand_error_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref, metrics.HAND_KEYPOINTS),
+        "foot_error_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref, metrics.FOOT_KEYPOINTS),
+        "root_pos_error_m": lambda: metrics.compute_root_position_error_m(root, root_ref),
+        "root_pos_error_max_m": lambda: metrics.compute_root_position_error_m(root, root_ref, reduce="max"),
+        "root_yaw_error_deg": lambda: metrics.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"]),
+        "root_yaw_error_max_deg": lambda: metrics.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"],
+                                                                             reduce="max"),
+        "root_velocity_error_m_per_s": lambda: metrics.compute_root_velocity_error(root, root_ref, dt_s),
+        "travel_ratio": lambda: metrics.compute_travel_ratio(root, root_ref),
+        "final_yaw_error_deg": lambda: metrics.compute_final_yaw_error_deg(rec["quat"], rec["quat_ref"]),
+        "joint_error_rad": lambda: metrics.compute_joint_error_rad(rec["q"], rec["q_ref"]),
+        "velocity_error_m_per_s": lambda: metrics.compute_velocity_error(kp, kp_ref, dt_s),
+        "acceleration_error_m_per_s2": lambda: metrics.compute_acceleration_error(kp, kp_ref, dt_s),
+        "jerk_m_per_s3": lambda: metrics.compute_jerk(kp, dt_s),
+        "foot_sliding_m_per_s": lambda: metrics.compute_foot_sliding(rec["foot_vel"], rec["foot_force"]),
+        "single_support_share": lambda: metrics.compute_single_support_share(robot_contacts),
+        "ref_single_support_share": lambda: metrics.compute_single_support_share(ref_contacts()),
+        "touchdowns_per_s": lambda: metrics.compute_touchdowns_per_s(robot_contacts, dt_s),
+        "ref_touchdowns_per_s": lambda: metrics.compute_touchdowns_per_s(ref_contacts(), dt_s),
+        "contact_agreement": lambda: metrics.compute_contact_agreement(robot_contacts, ref_contacts()),
         "push_count": lambda: float(push_count),
     }
     return {name: funcs[name]() for name in names}

@@ -35,12 +35,12 @@ from __future__ import annotations
 import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
-from lwbc.eval import metrics as M
 from lwbc.eval.command_fidelity import ReferenceSignatures, metric_names, trace_fidelity
 from lwbc.eval.drive import (StudentAdapter, Trace, experiment_rows, first_fall_steps, make_free_task, rollout,
                              steps_for, to_heading_frame)
 from lwbc.eval.policies import EvalPolicy
 from lwbc.eval.fidelity import family_of_clip, family_spec
+from lwbc.eval.metrics import compute_motion_quality, compute_success
 from lwbc.eval.suite import GENERALIZATION_CATEGORIES, GeneralizationCfg
 from lwbc.math import yaw_of_quat
 from lwbc.sim.randomization import RandomizationCfg
@@ -158,7 +158,7 @@ def root_relative_quality(trace: Trace, world: int) -> float:
     """Motion quality of one world against its start clip, with pelvis-relative keypoints."""
     kp = trace.keypoint_pos_w[world] - trace.base_pos_w[world][:, None, :]
     kp_ref = trace.ref_keypoint_pos_w[world] - trace.ref_root_pos_w[world][:, None, :]
-    return M.compute_motion_quality(kp, kp_ref, trace.joint_pos[world], trace.ref_joint_pos[world])
+    return compute_motion_quality(kp, kp_ref, trace.joint_pos[world], trace.ref_joint_pos[world])
 
 
 def episode_ids(cfg: GeneralizationCfg, commands: tuple[tuple[str, ...], ...] | None = None) -> list[str]:
@@ -205,7 +205,7 @@ def run_generalization(cfg: GeneralizationCfg, clips: list, policy: EvalPolicy, 
         fell = bool(trace.fallen[w].any())
         values = {"motion_quality": root_relative_quality(trace, w),
                   "retrieval_accuracy": float(retrieve(desc, library) == clip_index),
-                  "success": M.compute_success(fell),
+                  "success": compute_success(fell),
                   "text_family_match": float(placed[w] == family) if captions else float("nan")}
         values.update(trace_fidelity(trace, w, family, references))
         rows += experiment_rows(f"gen:{text}#s{s}", text, names[clip_index], str(clips[clip_index].difficulty), s,

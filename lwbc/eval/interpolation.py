@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from lwbc.eval import metrics as M
 from lwbc.eval.command_fidelity import SCORE_METRICS, ReferenceSignatures, resolve_family, trace_fidelity
 from lwbc.eval.drive import (StudentAdapter, Trace, action_rate_per_step, clip_index_of, experiment_rows,
                              first_fall_steps, jerk_per_step, make_free_task, rollout, steps_for, to_heading_frame)
+from lwbc.eval.metrics import compute_success
 from lwbc.eval.policies import EvalPolicy
 from lwbc.eval.suite import InterpolationCfg
 from lwbc.math import yaw_of_quat
@@ -72,7 +72,7 @@ def _episode_values(trace: Trace, w: int) -> dict[str, float]:
     return {"jerk_m_per_s3": float(np.nanmean(jerk_per_step(base, trace.dt_s))) if trace.steps >= 4 else 0.0,
             "action_rate_rad_per_s": float(np.nanmean(action_rate_per_step(trace.targets_rad[w], trace.dt_s)))
             if trace.steps >= 2 else 0.0,
-            "success": M.compute_success(bool(trace.fallen[w].any())),
+            "success": compute_success(bool(trace.fallen[w].any())),
             "direction_deg": travel_direction_deg(base, yaw0),
             "travel_m": float(np.linalg.norm(base[-1, :2] - base[0, :2]))}
 

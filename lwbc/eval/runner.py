@@ -43,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from lwbc.errors import LwbcError
-from lwbc.eval import metrics as M
+from lwbc.eval import metrics
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy, reference_state
@@ -133,7 +133,7 @@ class EpisodeRecorder:
             torques_nm: np.ndarray | None = None, reference_qpos: np.ndarray | None = None) -> None:
         """Record control step ``step`` of the active worlds: the state before it, what was applied, the
         torques it produced and (clip episodes) the reference robot state of that instant."""
-        fallen = M.is_fallen(qpos[:, :3], qpos[:, 3:7])
+        fallen = metrics.is_fallen(qpos[:, :3], qpos[:, 3:7])
         for w in np.flatnonzero(active):
             writer = self.writers[w]
             if writer is not None:
