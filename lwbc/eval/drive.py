@@ -5,7 +5,8 @@ a batch of worlds from a clip's first frame (reference-state initialisation at t
 number of control steps and need the same trajectories; they differ only in what drives the
 robot. A *controller* is a callable ``controller(step, task) -> (targets (N, 27), latent (N, Z) or
 None)``; :class:`StudentAdapter` builds the student controllers (fixed text, text switching over
-time, text-embedding blends and CVAE latent blends).
+time, text-embedding blends and CVAE latent blends). :func:`rollout` steps the task through the
+evaluation stage's control loop (:func:`lwbc.eval.loop.control_steps`).
 
 The worlds are never reset and the tracking thresholds are switched off: a world that falls keeps
 lying there and is flagged ``fallen`` from then on (a simulator failure also counts as a fall,
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lwbc.errors import LwbcError
+from lwbc.eval.loop import TaskStepper, control_steps
 from lwbc.eval.policies import EvalPolicy, StudentEval
 from lwbc.sim.randomization import RandomizationCfg
 from lwbc.tasks.tracking import TaskCfg, TrackingTask
@@ -108,7 +110,11 @@ def make_free_task(clips: list, clip_index: np.ndarray, seed: int, randomization
 
 
 def rollout(task: TrackingTask, controller: Controller, steps: int) -> Trace:
-    """Step ``task`` ``steps`` times with ``controller`` and record every step."""
+    """Step ``task`` ``steps`` times with ``controller`` and record every step.
+
+    The steps are the evaluation stage's control loop (:func:`lwbc.eval.loop.control_steps`). No
+    ``after_step`` hook runs: a controller is not an evaluation policy (the test policies that need
+    one act from :meth:`~lwbc.eval.policies.EvalPolicy.targets` as well)."""
     n, sim = task.num_envs, task.sim
     kp, q = np.zeros((n, steps, 7, 3)), np.zeros((n, steps, task.num_actions))
     base, quat = np.zeros((n, steps, 3)), np.zeros((n, steps, 4))
@@ -116,18 +122,16 @@ def rollout(task: TrackingTask, controller: Controller, steps: int) -> Trace:
     kp_ref, q_ref, root_ref = np.zeros_like(kp), np.zeros_like(q), np.zeros_like(base)
     latents: list[np.ndarray] = []
     down = np.zeros(n, bool)
-    for t in range(steps):
-        failures = sim.failures.copy()
-        action, latent = controller(t, task)
-        task.step_targets(action)
+    for step in control_steps(TaskStepper(task), lambda t: controller(t, task), steps):
+        t = step.t
         ref = task.ref.frame(task.clip, task.time_s)
         kp[:, t], q[:, t] = sim.keypoint_pos_w, sim.joint_pos
         base[:, t], quat[:, t], targets[:, t] = sim.sensor_base_pos_w, sim.base_quat_w, sim.last_targets
         kp_ref[:, t], q_ref[:, t], root_ref[:, t] = ref.keypoint_pos_w, ref.joint_pos, ref.root_pos_w
-        down |= is_fallen(sim.base_pos_w, sim.base_quat_w) | (sim.failures != failures)
+        down |= is_fallen(sim.base_pos_w, sim.base_quat_w) | step.sim_failed
         fallen[:, t] = down
-        if latent is not None:
-            latents.append(np.asarray(latent, np.float64).copy())
+        if step.latent is not None:
+            latents.append(np.asarray(step.latent, np.float64).copy())
     latent_arr = np.stack(latents, axis=1) if len(latents) == steps and steps else None
     return Trace(task.dt_s, kp, q, base, quat, targets, latent_arr, fallen, kp_ref, q_ref, root_ref)
 

@@ -4,7 +4,9 @@ The world is never reset: commands switch at their plan times while the robot ke
 as in the paper's LLM-planned sequences. Each distinct command is encoded once (the encoder's
 cache) and the policy re-reads the active embedding only every ``1 / text_rate_hz`` seconds,
 the paper's lower-rate text encoder: a command switch reaches the policy at the next text
-tick. Every control step is recorded with :class:`~lwbc.eval.mcap_log.RolloutWriter`.
+tick. The steps are the evaluation stage's control loop (:func:`lwbc.eval.loop.control_steps`)
+on the simulator itself (one free world and no reference clip, so no tracking task), and every
+control step is recorded with :class:`~lwbc.eval.mcap_log.RolloutWriter`.
 
 Falls use the tracking task's termination thresholds (pelvis below ``fall_height_m`` or the
 base tilted past ``max_tilt_gravity_z``); a fall is a step where the robot goes from upright
@@ -35,6 +37,7 @@ from lwbc.errors import LwbcError
 from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, resolve_family
 from lwbc.eval.drive import FALL_HEIGHT_M, MAX_TILT_GRAVITY_Z, count_falls, fall_onsets, is_fallen
 from lwbc.eval.ghost import CommandGhost
+from lwbc.eval.loop import control_steps
 from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.plan import Plan, PlanProgress
 from lwbc.eval.provenance import encoder_for
@@ -178,16 +181,44 @@ def plan_fidelity(families: list[dict[str, Any]], command_index: np.ndarray, qpo
     return out
 
 
+class _PlanStudent:
+    """The student's side of a plan step, for the control loop: ``before`` and the controller.
+
+    The command of a step is the plan's at the step's time; the policy re-reads its text embedding
+    only every ``stride`` steps (the lower-rate text encoder), so a switch reaches it at the next
+    text tick. ``before`` also keeps the state the step starts from, which the step is recorded with.
+    """
+
+    def __init__(self, policy: Policy, sim: BatchedSim, embeddings: np.ndarray, command_index: np.ndarray,
+                 time_s: np.ndarray, stride: int, progress: PlanProgress | None) -> None:
+        self.policy, self.sim, self.embeddings = policy, sim, embeddings
+        self.command_index, self.time_s, self.stride, self.progress = command_index, time_s, stride, progress
+        self.emb_index = 0
+        """The plan line whose embedding the policy reads now."""
+        self.qpos = self.qvel = self.keypoints = np.zeros(0)
+
+    def before(self, k: int) -> None:
+        """Tell ``progress`` the time and command of step ``k``; keep the world's state before it."""
+        if self.progress is not None:
+            self.progress.update(float(self.time_s[k]), int(self.command_index[k]))
+        self.qpos, self.qvel = self.sim.qpos[0].copy(), self.sim.qvel[0].copy()
+        self.keypoints = self.sim.keypoint_pos_w[0].copy()
+
+    def __call__(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """The policy's targets (1, J) for step ``k`` and its latent (None without one)."""
+        if k % self.stride == 0:
+            self.emb_index = int(self.command_index[k])
+        text_emb = self.embeddings[self.emb_index][None]
+        targets = self.policy.act({"proprio": self.sim.proprio_obs(), "text_emb": text_emb})
+        return targets, self.policy.latent() if hasattr(self.policy, "latent") else None
+
+
 def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, sim: BatchedSim, seed: int,
          randomize: bool, encoder: TextEncoder, text_rate_hz: float, log_cfg: McapLogCfg | None,
          metadata: Mapping[str, str] | None, checkpoint: str | os.PathLike[str] | None,
          suite: str, fidelity: bool, reference_clips: list | None,
          progress: PlanProgress | None = None) -> RolloutResult:
-    """The control loop of :func:`run_plan` on an open simulator: step, record, summarise.
-
-    Longer than 80 lines on purpose: one pass over the plan whose per-step order (command switch,
-    text refresh, policy, simulator, recording) is the rollout's definition; split, that order
-    would be spread over functions sharing a dozen arrays."""
+    """:func:`run_plan` on an open simulator: step through the plan, record every step, summarise."""
     dt = sim.dt_s
     stride = 1.0 / (text_rate_hz * dt)
     if not (text_rate_hz > 0 and stride >= 1 and abs(stride - round(stride)) < 1e-6):
@@ -221,26 +252,19 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
     failed_log = np.zeros(n_steps, bool)
     keypoints_log = np.zeros((n_steps, *sim.keypoint_pos_w.shape[1:]))
     policy.reset()
-    emb_index = 0
+    student = _PlanStudent(policy, sim, embeddings, command_index, time_s, stride, progress)
     try:
-        for k in range(n_steps):
-            ci = int(command_index[k])
-            if progress is not None:
-                progress.update(float(time_s[k]), ci)
-            if k % stride == 0:
-                emb_index = ci
-            qpos, qvel = sim.qpos[0].copy(), sim.qvel[0].copy()
-            keypoints_log[k] = sim.keypoint_pos_w[0]
-            targets = policy.act({"proprio": sim.proprio_obs(), "text_emb": embeddings[emb_index][None]})
-            latent = policy.latent() if hasattr(policy, "latent") else None
-            info = sim.step(np.asarray(targets, np.float64))
+        for step in control_steps(sim, student, n_steps, before=student.before):
+            k, ci = step.t, int(command_index[step.t])
+            qpos, qvel, targets = student.qpos, student.qvel, step.targets
+            keypoints_log[k] = student.keypoints
             qpos_log[k], targets_log[k], joint_vel_log[k] = qpos, targets[0], qvel[6:]
-            failed_log[k] = bool(info.failed[0])
+            failed_log[k] = bool(step.sim_failed[0])
             if writer is not None:
                 shown = ghost.at(ci, float(time_s[k]) - commands[ci]["start_s"], qpos) if ghost else None
                 writer.log_step(float(time_s[k]), qpos, qvel, targets[0],
-                                dict(commands[ci], index=ci, embedding_index=emb_index),
-                                latent=None if latent is None else latent[0],
+                                dict(commands[ci], index=ci, embedding_index=student.emb_index),
+                                latent=None if step.latent is None else step.latent[0],
                                 fallen=bool(is_fallen(qpos[None, :3], qpos[None, 3:7])[0]),
                                 sim_failed=failed_log[k], torques_nm=sim.actuator_torque[0],
                                 reference_qpos=None if shown is None else shown[0],

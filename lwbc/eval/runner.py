@@ -11,7 +11,8 @@ tracking, heading lost, simulator failure), judged here from the simulator state
 reference (:class:`~lwbc.eval.episode.EpisodeBuffer`). The training task's own terminations are
 switched off (:func:`make_eval_task_cfg`) and never read, so a change of training terminations
 cannot change what evaluation calls a success. Finished worlds keep stepping with the batch but
-are no longer recorded.
+are no longer recorded. The steps are the evaluation stage's control loop
+(:func:`lwbc.eval.loop.control_steps`), with the policy's ``after_step`` run inside each step.
 
 The push schedule runs from the batch's start (:class:`~lwbc.sim.randomization.PushScheduler`);
 every episode records how many pushes it received (metric ``push_count``).
@@ -45,6 +46,7 @@ import pandas as pd
 from lwbc.errors import LwbcError
 from lwbc.eval import metrics
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
+from lwbc.eval.loop import ControlStep, TaskStepper, control_steps
 from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
 from lwbc.eval.policies import EvalPolicy, reference_state
 from lwbc.eval.provenance import file_sha256
@@ -112,7 +114,9 @@ class EpisodeRecorder:
                                      robot_mjcf_sha256=file_sha256(policy.robot_mjcf) if policy.robot_mjcf else "")
         # the policy's hash was taken once at load time; rehashing per episode would reread the file
         head.update(checkpoint="" if policy.sha256 is None else policy.source, checkpoint_sha256=policy.sha256 or "")
+        self.task = task
         self.dt_s = task.dt_s
+        self._before: tuple[np.ndarray, ...] = ()
         self.with_reference = suite.episodes.source == "clips"  # a command episode's clip is only its start pose
         self.commands = [{"text": e.command if policy.needs_text else "", "index": 0, "start_s": 0.0,
                           "duration_s": e.steps * task.dt_s} for e in batch]
@@ -145,6 +149,21 @@ class EpisodeRecorder:
                                 torques_nm=None if torques_nm is None else torques_nm[w],
                                 reference_qpos=reference_qpos[w] if self.with_reference and reference_qpos is not None
                                 else None)
+
+    def before_step(self, t: int) -> None:
+        """Read the state control step ``t`` starts from, which :meth:`after_step` logs it with: the
+        robot's qpos and qvel and the reference keypoints (world frame) and robot state of that instant."""
+        task = self.task
+        qpos, qvel = task.sim.qpos.copy(), task.sim.qvel.copy()
+        ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
+        self._before = (qpos, qvel, ref_kp_w, reference_state(task)[0])
+
+    def after_step(self, step: ControlStep, active: np.ndarray) -> None:
+        """Log an applied step of the ``active`` worlds (:meth:`log`) with the state read before it."""
+        sim = self.task.sim
+        qpos, qvel, ref_kp_w, ref_qpos = self._before
+        self.log(step.t, active, qpos, qvel, sim.last_targets, step.latent, ref_kp_w, step.sim_failed,
+                 sim.actuator_torque, ref_qpos)
 
     def finish(self, world: int, summary: dict[str, object]) -> None:
         """Close a finished episode's file with its summary record."""
@@ -193,19 +212,15 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
         pushes_at_start = sim.push_count.copy()
         active = np.ones(n, dtype=bool)
         steps = np.zeros(n, dtype=np.int64)
-        for t in range(horizon):
-            failures = sim.failures.copy()
+
+        def control(t: int) -> tuple[np.ndarray, np.ndarray | None]:
+            return policy.targets(task), policy.latent()
+
+        for step in control_steps(TaskStepper(task, policy.after_step), control, horizon,
+                                  before=None if recorder is None else recorder.before_step):
             if recorder is not None:
-                qpos, qvel = sim.qpos.copy(), sim.qvel.copy()
-                ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
-                ref_qpos = reference_state(task)[0]
-            task.step_targets(policy.targets(task))  # the task's own `terminated` is deliberately not read
-            policy.after_step(task)
-            sim_failed = sim.failures != failures
-            if recorder is not None:
-                recorder.log(t, active, qpos, qvel, sim.last_targets, policy.latent(), ref_kp_w, sim_failed,
-                             sim.actuator_torque, ref_qpos)
-            reasons = buffer.record(t, task, sim_failed)
+                recorder.after_step(step, active)
+            reasons = buffer.record(step.t, task, step.sim_failed)
             steps[active] += 1
             ended = active & ((reasons != "") | (steps >= planned))
             for w in np.flatnonzero(ended):
@@ -218,7 +233,7 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
                                         "metrics": values})
                 yield batch[w], s, failure, values
             active &= ~ended
-            if not active.any():
+            if not active.any():  # every episode has ended: the batch stops here
                 break
     finally:
         if recorder is not None:
