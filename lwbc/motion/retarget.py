@@ -49,9 +49,8 @@ from lwbc.motion.capture import CAPTURE_VERSION, CaptureCfg, condition_targets, 
 from lwbc.motion.lm import (
     SmoothedNormalSolver, difference_qpos, integrate_qpos, so3_left_jacobian_inv, so3_log,
 )
-from lwbc.motion.scaling import (
-    ORI_TARGETS, POS_TARGETS, RetargetTargets, make_targets, measure_robot_skeleton, resample,
-)
+from lwbc.motion.robot_skeleton import measure_robot_skeleton
+from lwbc.motion.scaling import ORI_TARGETS, POS_TARGETS, RetargetTargets, make_targets, resample
 from lwbc.motion.skeleton import HumanMotion
 from lwbc.motion.warmstart import max_joint_step, sequential_guess
 from lwbc.robot.g1 import build_g1_spec, make_g1_cfg
