@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from lwbc.motion.builtin import builtin_motions
-from lwbc.motion.retarget import G1Retargeter, RetargetResult, make_retarget_cfg
+from lwbc.motion.retarget import G1Retargeter, RetargetResult
+from lwbc.motion.retarget_problem import make_retarget_cfg
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,8 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.motion.build import RETARGET_ERRORS, Failure
-from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
+from lwbc.motion.retarget import G1Retargeter
+from lwbc.motion.retarget_problem import make_retarget_cfg
 from lwbc.motion.skeleton import HumanMotion
 
 CMU_RELATIVE = Path("..") / "shared" / "data" / "cmu"

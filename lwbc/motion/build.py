@@ -23,7 +23,8 @@ from scipy.spatial.transform import Rotation
 
 from lwbc.errors import LwbcError, choices_message
 from lwbc.motion.library import MotionClip, MotionLibrary, load_motion_library
-from lwbc.motion.retarget import G1Retargeter, RetargetCfg, RetargetResult, make_retarget_cfg
+from lwbc.motion.retarget import G1Retargeter, RetargetResult
+from lwbc.motion.retarget_problem import RetargetCfg, make_retarget_cfg
 from lwbc.motion.skeleton import HumanMotion
 from lwbc.robot.joints import KEYPOINT_NAMES
 

@@ -24,7 +24,8 @@ from lwbc.motion.capture_balance import (
     second_difference,
 )
 from lwbc.motion.contact import SoleGeometry, contact_targets, yaw_pitch_frames
-from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
+from lwbc.motion.retarget import G1Retargeter
+from lwbc.motion.retarget_problem import make_retarget_cfg
 from lwbc.motion.scaling import ORI_TARGETS, POS_TARGETS, foot_frames
 from lwbc.motion.skeleton import JOINT_INDEX
 from tests.motion.test_retarget import random_qpos, targets_from_robot

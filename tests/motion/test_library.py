@@ -124,7 +124,7 @@ def test_loading_needs_neither_mujoco_nor_the_solver(tmp_path: Path) -> None:
     path = make_library().save(tmp_path / "lib.npz")
     code = ("import sys; from lwbc.motion.library import load_motion_library; "
             f"lib = load_motion_library({str(path)!r}); "
-            "bad = [m for m in ('mujoco', 'lwbc.motion.retarget', 'scipy') if m in sys.modules]; "
+            "bad = [m for m in ('mujoco', 'lwbc.motion.retarget', 'lwbc.motion.retarget_problem', 'scipy') if m in sys.modules]; "
             "print(len(lib), bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "2 []"

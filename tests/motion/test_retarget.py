@@ -15,7 +15,8 @@ from lwbc.motion.lm import (
     SmoothedNormalSolver, difference_qpos, integrate_qpos, smoothed_normal_matrix_dense,
     so3_left_jacobian_inv, so3_log, solve_smoothed_normal_equations,
 )
-from lwbc.motion.retarget import G1Retargeter, make_retarget_cfg
+from lwbc.motion.retarget import G1Retargeter
+from lwbc.motion.retarget_problem import make_retarget_cfg
 from lwbc.motion.scaling import (
     ORI_TARGETS, POS_TARGETS, RetargetTargets, ScaleFactors, ground_offsets, make_targets, resample,
 )
