@@ -28,7 +28,7 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import solveh_banded
 
 from lwbc.motion.procedural import FOOT_CENTRE_X_M, GRAVITY_MPS2, heading_axes
-from lwbc.motion.skeleton import JOINT_INDEX as J
+from lwbc.motion.skeleton import JOINT_INDEX
 
 PLAN_RATE_HZ = 100.0
 """Rate of the centre-of-mass plan (interpolated with a cubic spline onto the motion's grid)."""
@@ -49,14 +49,14 @@ _UPPER_ARM_RATIO, _FOREARM_RATIO = 0.913, 1.36
 def point_masses(joints_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(T, M, 3) positions and (M,) masses of the G1-like point-mass model of a skeleton motion."""
     def at(a: str, b: str, u: float) -> np.ndarray:
-        return joints_w[:, J[a]] + u * (joints_w[:, J[b]] - joints_w[:, J[a]])
+        return joints_w[:, JOINT_INDEX[a]] + u * (joints_w[:, JOINT_INDEX[b]] - joints_w[:, JOINT_INDEX[a]])
 
-    pts, kg = [joints_w[:, J["pelvis"]], at("spine3", "neck", 0.31)], [_PELVIS_KG, _TORSO_KG]
+    pts, kg = [joints_w[:, JOINT_INDEX["pelvis"]], at("spine3", "neck", 0.31)], [_PELVIS_KG, _TORSO_KG]
     for s in ("left", "right"):
         pts += [at(f"{s}_hip", f"{s}_knee", 0.41), at(f"{s}_knee", f"{s}_ankle", 0.40),
                 at(f"{s}_ankle", f"{s}_foot", 0.2)]
         kg += [_THIGH_KG, _SHIN_KG, _FOOT_KG]
-        shoulder, elbow, wrist = (joints_w[:, J[f"{s}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
+        shoulder, elbow, wrist = (joints_w[:, JOINT_INDEX[f"{s}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
         elbow_r = shoulder + _UPPER_ARM_RATIO * (elbow - shoulder)
         pts += [shoulder + 0.44 * (elbow_r - shoulder), elbow_r + 0.5 * _FOREARM_RATIO * (wrist - elbow)]
         kg += [_UPPER_ARM_KG, _FOREARM_KG]

@@ -54,8 +54,7 @@ from lwbc.motion.contact import (
     yaw_pitch_frames,
 )
 from lwbc.motion.footlock import blend_runs
-from lwbc.motion.skeleton import JOINT_INDEX as J
-from lwbc.motion.skeleton import HumanMotion
+from lwbc.motion.skeleton import JOINT_INDEX, HumanMotion
 
 CAPTURE_VERSION = 2
 """Version of the treatment of captured clips (this module, :mod:`lwbc.motion.contact` and
@@ -229,7 +228,7 @@ def condition_targets(targets, joints_w: np.ndarray, robot, fps: float, cfg: Cap
     for i, s in enumerate(SIDES):
         sole = SoleGeometry(robot.sole_f[i], robot.sole_points_f[i])
         ankle = pos_w[:, feet[i]] - rot_w[:, foot_ori[i]] @ sole.keypoint_f
-        human_ankle, human_toe = joints_w[:, J[f"{s}_ankle"]], joints_w[:, J[f"{s}_foot"]]
+        human_ankle, human_toe = joints_w[:, JOINT_INDEX[f"{s}_ankle"]], joints_w[:, JOINT_INDEX[f"{s}_foot"]]
         rot = capture_foot_frames(human_ankle, human_toe, left, stance_pitch(human_ankle, human_toe),
                                   pos_w[:, knees[i]], ankle, robot.ankle_pitch_range, cfg.ankle_margin_rad)
         kp = _above_floor(ankle + rot @ sole.keypoint_f, rot, sole)
