@@ -260,7 +260,7 @@ def test_a_cluster_without_lwbc_is_one_error_line(inputs, tmp_path) -> None:
 def test_a_worker_without_the_checkpoint_file_loads_a_copy_of_its_bytes(tmp_path) -> None:
     """On another machine the driver's path is missing (or holds other bytes): the worker writes the
     bytes it was sent under the same file name; where the same file exists it is used as it is."""
-    from lwbc.eval.distributed import _local_copy
+    from lwbc.eval.ray_worker import _local_copy
 
     data = b"checkpoint bytes"
     here = tmp_path / "cvae.pt"
