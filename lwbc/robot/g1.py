@@ -15,6 +15,7 @@ from lwbc.robot.config import (
 from lwbc.robot.external import build_external_g1_model
 from lwbc.robot.g1_table import BODIES, HOME_PELVIS_POS_M, JOINTS
 from lwbc.robot.joints import KEYPOINT_NAMES, KEYPOINT_SITES, LOCKED_FOR_27
+from lwbc.robot.params import BodyParams
 from lwbc.robot.sensors import add_observation_sensors
 
 # Collision filtering: robot geoms collide with the floor only (no self-collision), which keeps
@@ -22,6 +23,7 @@ from lwbc.robot.sensors import add_observation_sensors
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 1
 _FLOOR_CONTYPE, _FLOOR_CONAFFINITY = 1, 2
 _VISUAL_GROUP, _COLLISION_GROUP = 2, 3
+_JOINT_BY_NAME = {j.name: j for j in JOINTS}
 
 
 def _add_visuals(body: mujoco.MjsBody, child_offsets: list[np.ndarray], name: str) -> None:
@@ -46,14 +48,8 @@ def _add_visuals(body: mujoco.MjsBody, child_offsets: list[np.ndarray], name: st
         visual(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.035, 0, 0], pos=[0.08, 0, 0], rgba=dark)
 
 
-def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
-    """Build the G1 as an ``MjSpec`` (floor, robot, actuators, keypoint sites, home keyframe).
-
-    Longer than 80 lines on purpose: it reads top to bottom as the model file would (world,
-    bodies in tree order with their joints and geoms, sites, cameras, actuators, keyframe)."""
-    cfg = cfg or G1Cfg()
-    spec = mujoco.MjSpec()
-    spec.modelname = f"unitree_g1_{cfg.num_dof}dof"
+def _add_world(spec: mujoco.MjSpec, cfg: G1Cfg) -> None:
+    """Compiler and solver settings, the checkered floor and the light."""
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.compiler.degree = False
     spec.option.timestep = 1.0 / cfg.physics_hz
@@ -71,43 +67,72 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
                             friction=[1.0, 0.005, 0.0001])
     spec.worldbody.add_light(pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, diffuse=[0.8, 0.8, 0.8])
 
+
+def _add_body(parent: mujoco.MjsBody, b: BodyParams, cfg: G1Cfg, actuated: set[str],
+              child_offsets: list[np.ndarray]) -> mujoco.MjsBody:
+    """One body of the table under ``parent``: inertia, joint (free, hinge, or none when locked),
+    collision geoms, sites and, with ``cfg.visuals``, the visual geoms."""
+    body = parent.add_body(name=b.name, pos=list(b.pos), quat=list(b.quat))
+    body.explicitinertial = True
+    body.mass = b.mass
+    body.ipos = list(b.com)
+    body.iquat = list(b.inertia_quat)
+    body.inertia = list(b.diag_inertia)
+    if b.joint is None:
+        body.add_freejoint(name=FLOATING_JOINT)
+    elif b.joint in actuated:
+        jp = _JOINT_BY_NAME[b.joint]
+        body.add_joint(name=jp.name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(jp.axis),
+                       range=list(jp.range_rad), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                       armature=joint_armature(jp.name))
+    for g in b.geoms:
+        kw: dict[str, object] = dict(name=g.name, contype=_ROBOT_CONTYPE, conaffinity=_ROBOT_CONAFFINITY,
+                                     group=_COLLISION_GROUP, density=0.0, rgba=[0.8, 0.2, 0.2, 0.3])
+        if g.kind == "sphere":
+            kw.update(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[g.size[0], 0, 0], pos=list(g.pos or (0, 0, 0)))
+        else:
+            kw.update(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[g.size[0], 0, 0], fromto=list(g.fromto or ()))
+        if g.foot:
+            kw.update(friction=[cfg.foot_friction, 0.005, 0.0001], condim=3, priority=1)
+        body.add_geom(**kw)
+    for s in b.sites:
+        body.add_site(name=s.name, pos=list(s.pos), size=[0.01, 0, 0], group=4)
+    if cfg.visuals:
+        _add_visuals(body, child_offsets, b.name)
+    return body
+
+
+def _add_actuators(spec: mujoco.MjSpec, cfg: G1Cfg) -> None:
+    """A position actuator (PD gains of :func:`pd_gains`, the joint's effort limit) per actuated joint."""
+    for name in cfg.actuated_joints:
+        kp, kd = pd_gains(name, cfg)
+        jp = _JOINT_BY_NAME[name]
+        act = spec.add_actuator(name=name.removesuffix("_joint"), target=name,
+                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, kv=kd)
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-jp.effort_limit, jp.effort_limit]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
+    """Build the G1 as an ``MjSpec`` (floor, robot, actuators, keypoint sites, home keyframe).
+
+    The elements are added in the order the model file would list them (world, bodies in tree
+    order with their joints and geoms, keypoint sites, camera, actuators, keyframe, sensors)."""
+    cfg = cfg or G1Cfg()
+    spec = mujoco.MjSpec()
+    spec.modelname = f"unitree_g1_{cfg.num_dof}dof"
+    _add_world(spec, cfg)
+
     actuated = set(cfg.actuated_joints)
-    joint_by_name = {j.name: j for j in JOINTS}
     children: dict[str, list[np.ndarray]] = {b.name: [] for b in BODIES}
     for b in BODIES:
         if b.parent in children:
             children[b.parent].append(np.array(b.pos))
-
     bodies: dict[str, mujoco.MjsBody] = {"world": spec.worldbody}
     for b in BODIES:
-        body = bodies[b.parent].add_body(name=b.name, pos=list(b.pos), quat=list(b.quat))
-        body.explicitinertial = True
-        body.mass = b.mass
-        body.ipos = list(b.com)
-        body.iquat = list(b.inertia_quat)
-        body.inertia = list(b.diag_inertia)
-        bodies[b.name] = body
-        if b.joint is None:
-            body.add_freejoint(name=FLOATING_JOINT)
-        elif b.joint in actuated:
-            jp = joint_by_name[b.joint]
-            body.add_joint(name=jp.name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(jp.axis),
-                           range=list(jp.range_rad), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                           armature=joint_armature(jp.name))
-        for g in b.geoms:
-            kw: dict[str, object] = dict(name=g.name, contype=_ROBOT_CONTYPE, conaffinity=_ROBOT_CONAFFINITY,
-                                         group=_COLLISION_GROUP, density=0.0, rgba=[0.8, 0.2, 0.2, 0.3])
-            if g.kind == "sphere":
-                kw.update(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[g.size[0], 0, 0], pos=list(g.pos or (0, 0, 0)))
-            else:
-                kw.update(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[g.size[0], 0, 0], fromto=list(g.fromto or ()))
-            if g.foot:
-                kw.update(friction=[cfg.foot_friction, 0.005, 0.0001], condim=3, priority=1)
-            body.add_geom(**kw)
-        for s in b.sites:
-            body.add_site(name=s.name, pos=list(s.pos), size=[0.01, 0, 0], group=4)
-        if cfg.visuals:
-            _add_visuals(body, children[b.name], b.name)
+        bodies[b.name] = _add_body(bodies[b.parent], b, cfg, actuated, children[b.name])
 
     for kp in KEYPOINT_NAMES:
         body_name, pos = KEYPOINT_SITES[kp]
@@ -116,17 +141,7 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
 
     bodies[ROOT_BODY].add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
                                  pos=[2.2, -2.2, 0.35], xyaxes=[0.707, 0.707, 0, -0.074, 0.074, 0.994])
-
-    for name in cfg.actuated_joints:
-        kp, kd = pd_gains(name, cfg)
-        jp = joint_by_name[name]
-        act = spec.add_actuator(name=name.removesuffix("_joint"), target=name,
-                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=kp, kv=kd)
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-jp.effort_limit, jp.effort_limit]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-
+    _add_actuators(spec, cfg)
     home = home_joint_pos(cfg.actuated_joints)
     spec.add_key(name="home", qpos=[*HOME_PELVIS_POS_M, 1.0, 0.0, 0.0, 0.0, *home], ctrl=list(home))
     add_observation_sensors(spec, cfg)
