@@ -21,7 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from collections.abc import Callable
 from typing import Any
@@ -217,28 +217,28 @@ def build_summary(cfg: SuiteCfg, identity: dict[str, Any], policies: list[EvalPo
             **summarise(rows, policies)}
 
 
-def evaluate_suite(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
-                   motions: str = "builtin", resume: bool = False, threads: int = 0,
-                   finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
-                   ray: str | None = None, ray_workers: int | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Run ``suite`` for every ``--policy``, write the result folder; returns the headline result
-    (what ``lwbc eval --json`` prints) and the summary written to ``summary.json``.
+@dataclass(frozen=True)
+class _RunPlan:
+    """What the up-front checks of :func:`evaluate_suite` found."""
 
-    ``ray`` runs the units on a Ray cluster (:mod:`lwbc.eval.distributed`): '' starts a local one,
-    ``auto`` or ``HOST:PORT`` joins one; ``ray_workers`` caps its workers (default one per CPU). The
-    result folder is the same as a local run's; the printed result adds ``ray`` (workers, retries).
+    cfg: SuiteCfg
+    robot: dict[str, Any]
+    command_list: list[str] | None
+    command_table: tuple[tuple[str, str, str], ...] | None
+    episode_commands: list[str] | None
+    """The commands of command episodes (a ``[generalization]`` table takes the file instead)."""
+    out_dir: Path
+    clips: list
+    motions_id: str
+    num_episodes: int
 
-    ``mjcf`` evaluates every policy on that external G1 model instead of the built-in one (sim2sim,
-    :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
 
-    ``finish`` runs on the written folder before the result is returned (the command line builds
-    ``report.md`` with it, a later stage than this one); what it returns joins the result.
-
-    Longer than 80 lines on purpose: the checks run in the order a user's mistakes are reported,
-    every cheap one (suite, policy paths, commands, outputs, Ray address, clips) before any policy
-    loads or any file is written; split up, that order would be spread over several functions."""
+def _check_run(suite: str, policies: list[str], out: str | None, commands: str | None, motions: str,
+               resume: bool, mjcf: str | None, ray: str | None) -> _RunPlan:
+    """Every cheap check of a run, in the order a user's mistakes are reported (suite, policy paths,
+    commands, Ray, outputs, clips), before any policy loads or any file is written."""
     from lwbc.eval.planning import plan_episodes
-    from lwbc.eval.runner import run_suite
+    from lwbc.outputs import check_output_dir
     from lwbc.robot.g1 import make_g1_cfg
     from lwbc.train.run import resolve_motions
 
@@ -257,8 +257,6 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
         command_table = parse_command_table(Path(commands).read_text(encoding="utf-8"), commands)
     # a [generalization] table takes the file; clip episodes take no commands
     episode_commands = command_list if cfg.episodes.source == "commands" or command_table is None else None
-    from lwbc.outputs import check_output_dir
-
     if ray is not None:  # fail on a missing Ray or an unreachable address before any file is written
         from lwbc.eval.distributed import check_address, import_ray, is_loopback
 
@@ -276,11 +274,38 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
 
         check_command_table(command_table or cfg.generalization.commands, [c.name for c in clips],
                             commands if command_table else cfg.source_path or cfg.name)
+    return _RunPlan(cfg, robot, command_list, command_table, episode_commands, out_dir, clips, motions_id,
+                    num_episodes)
+
+
+def evaluate_suite(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
+                   motions: str = "builtin", resume: bool = False, threads: int = 0,
+                   finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
+                   ray: str | None = None, ray_workers: int | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run ``suite`` for every ``--policy``, write the result folder; returns the headline result
+    (what ``lwbc eval --json`` prints) and the summary written to ``summary.json``.
+
+    ``ray`` runs the units on a Ray cluster (:mod:`lwbc.eval.distributed`): '' starts a local one,
+    ``auto`` or ``HOST:PORT`` joins one; ``ray_workers`` caps its workers (default one per CPU). The
+    result folder is the same as a local run's; the printed result adds ``ray`` (workers, retries).
+
+    ``mjcf`` evaluates every policy on that external G1 model instead of the built-in one (sim2sim,
+    :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
+
+    ``finish`` runs on the written folder before the result is returned (the command line builds
+    ``report.md`` with it, a later stage than this one); what it returns joins the result.
+
+    Every cheap check runs first, in the order a user's mistakes are reported (:func:`_check_run`),
+    before any policy loads or any file is written."""
+    from lwbc.eval.runner import run_suite
+
+    plan = _check_run(suite, policies, out, commands, motions, resume, mjcf, ray)
+    cfg, robot, out_dir = plan.cfg, plan.robot, plan.out_dir
     loaded = [load_eval_policy(spec) for spec in policies]  # a student loads its text encoder: seconds
     _unique_names(loaded)
     for policy in loaded:
         policy.robot_mjcf = robot["mjcf"] or ""
-    identity = _run_identity(cfg, loaded, motions_id, command_list)
+    identity = _run_identity(cfg, loaded, plan.motions_id, plan.command_list)
     if robot["mjcf"]:
         identity["robot_sha256"] = robot["sha256"]  # a resume must stay on the same model
     run_file = out_dir / "run.json"
@@ -295,7 +320,8 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         run_file.write_text(json.dumps(identity, indent=2))
-        rows = run_suite(cfg, clips, loaded, out_dir, resume, episode_commands, threads, command_table, executor)
+        rows = run_suite(cfg, plan.clips, loaded, out_dir, resume, plan.episode_commands, threads, plan.command_table,
+                         executor)
     except KeyboardInterrupt:
         log.warning(f"interrupted: finished episodes are kept in {out_dir / 'metrics.csv'}; rerun with --resume "
                     "to finish the rest")
@@ -303,9 +329,9 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     finally:
         if executor is not None:
             executor.close()
-    summary = build_summary(cfg, identity, loaded, motions_id, robot, num_episodes, rows)
+    summary = build_summary(cfg, identity, loaded, plan.motions_id, robot, plan.num_episodes, rows)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    result = {"suite": cfg.name, "out": str(out_dir), "episodes": num_episodes, "robot": robot,
+    result = {"suite": cfg.name, "out": str(out_dir), "episodes": plan.num_episodes, "robot": robot,
               "policies": _headline(summary)}
     if executor is not None:
         result["ray"] = executor.report()
