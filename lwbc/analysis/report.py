@@ -200,7 +200,8 @@ def latent_section(result: ResultFolder) -> list[str]:
                         latents.categories, latents.mirror_of, result.path / f"tsne_{path.parent.name}.png",
                         title=f"t-SNE of {name}'s latent means")
         lines += [f"### {name}", "", f"- points: {stats['points']} over {stats['commands']} commands, categories "
-                  f"{', '.join(stats['categories'])}", f"- silhouette by category: {_three_digits(stats['silhouette'])}",
+                  f"{', '.join(stats['categories'])}", f"- silhouette by category (after the first {STANDING_S} s, as in the latent table): "
+                  f"{_three_digits(stats['silhouette'])}",
                   f"- standing-phase spread ratio (first {STANDING_S} s vs the rest; < 1: a shared standing region): {_three_digits(stats['standing_spread_ratio'])}", ""]
         if stats["mirror_pairs"]:
             lines += [markdown_table(pd.DataFrame(stats["mirror_pairs"]).round(3)), ""]

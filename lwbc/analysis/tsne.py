@@ -6,13 +6,17 @@ format is :class:`lwbc.eval.latent.Latents`.
 
 Structure numbers (all in latent space, not the embedding, which t-SNE distorts):
 
-- ``silhouette``: scikit-learn's silhouette score of the points labelled by category (1: tight,
-  separated clusters; ~0: no structure);
+- ``silhouette``: mean silhouette of the points after the first :data:`STANDING_S` seconds,
+  labelled by category (1: tight, separated clusters; ~0: no structure) -- the same kernel and the
+  same standing-phase exclusion as the latent experiment's ``silhouette`` (:mod:`lwbc.eval.latent`),
+  so the two numbers measure one thing;
 - ``standing_spread_ratio``: mean distance to the overall centroid of the points of the first
   :data:`STANDING_S` seconds over that of the later points (< 1: episodes start from a shared
   "standing" region, as the paper observes);
 - per mirror pair, the distance between the two commands' centroids relative to the mean
-  distance between all command centroids.
+  distance between all command centroids (``relative_distance``), and the experiment's mirror
+  distance at the centroid level (``mirror_distance``: one centroid against the reflection of the
+  other across the left/right hyperplane, :func:`lwbc.eval.latent.mirror_reflection`).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from lwbc.errors import LwbcError
-from lwbc.eval.latent import Latents
+from lwbc.eval.latent import Latents, mirror_reflection, per_sample_silhouette, reflect
 
 TSNE_SEED = 0
 MAX_POINTS = 1500
@@ -53,15 +57,14 @@ def embed_latents(mu: np.ndarray, seed: int = TSNE_SEED) -> np.ndarray:
 
 def latent_structure(latents: Latents) -> dict[str, Any]:
     """Silhouette by category, standing-phase spread ratio and mirror-pair distances (see module doc)."""
-    from sklearn.metrics import silhouette_score
-
     keep = subsample(len(latents.mu))
+    keep = keep[latents.time_s[keep] >= STANDING_S]  # every command shares the standing phase
     mu, idx = latents.mu[keep], latents.command_index[keep]
     labels = np.array(latents.categories)[idx] if len(idx) else np.array([], str)
     out: dict[str, Any] = {"points": int(len(latents.mu)), "commands": len(latents.commands),
                            "categories": sorted(set(latents.categories))}
-    ok = 2 <= len(set(labels)) < len(labels)
-    out["silhouette"] = float(silhouette_score(mu, labels, random_state=TSNE_SEED)) if ok else None
+    silhouettes = per_sample_silhouette(mu, labels) if len(labels) else np.array([])
+    out["silhouette"] = float(silhouettes.mean()) if np.isfinite(silhouettes).any() else None
     centre = latents.mu.mean(axis=0) if len(latents.mu) else np.zeros(latents.mu.shape[1])
     dist = np.linalg.norm(latents.mu - centre, axis=1)
     early = latents.time_s < STANDING_S
@@ -71,12 +74,17 @@ def latent_structure(latents: Latents) -> dict[str, Any]:
     cents = {k: latents.mu[latents.command_index == k].mean(axis=0) for k in present}
     pairwise = [np.linalg.norm(cents[a] - cents[b]) for i, a in enumerate(present) for b in present[i + 1:]]
     scale = float(np.mean(pairwise)) if pairwise else float("nan")
+    mirrored = [(a, b) for a, b in enumerate(latents.mirror_of) if b > a and a in cents and b in cents]
+    reflection = (mirror_reflection(np.stack([cents[k] for k in present]),
+                                    [(present.index(a), present.index(b)) for a, b in mirrored])
+                  if mirrored else None)
     pairs = []
-    for a, b in enumerate(latents.mirror_of):
-        if b > a and a in cents and b in cents:
-            d = float(np.linalg.norm(cents[a] - cents[b]))
-            pairs.append({"command": latents.commands[a], "mirror": latents.commands[b], "centroid_distance": d,
-                          "relative_distance": d / scale if scale > 0 else None})
+    for a, b in mirrored:
+        d = float(np.linalg.norm(cents[a] - cents[b]))
+        mirror_d = float(np.linalg.norm(cents[a] - reflect(cents[b], *reflection))) if reflection else float("nan")
+        pairs.append({"command": latents.commands[a], "mirror": latents.commands[b], "centroid_distance": d,
+                      "relative_distance": d / scale if scale > 0 else None,
+                      "mirror_distance": mirror_d / scale if scale > 0 else None})
     out["mirror_pairs"] = pairs
     return out
 

@@ -49,6 +49,20 @@ def test_mirror_pair_distance_is_relative() -> None:
     assert pair["mirror"] == "raise the right hand" and pair["relative_distance"] == pytest.approx(1.5, abs=0.05)  # 8 / mean(4, 4, 8)
 
 
+def test_structure_leaves_out_the_shared_standing_phase_and_mirrors_by_reflection() -> None:
+    """The t-SNE page's numbers are the latent experiment's: points of the first 0.5 s (where every
+    command stands the same way) do not count against the clusters, and a mirror pair placed
+    symmetrically about the left/right hyperplane has mirror distance ~0 however far apart it is."""
+    lat = _clustered(0.2)
+    standing = lat.time_s < 0.5
+    shared = Latents(np.where(standing[:, None], 0.0, lat.mu), lat.command_index, lat.time_s, lat.commands,
+                     lat.categories, lat.mirror_of)
+    stats = latent_structure(shared)
+    assert stats["silhouette"] > 0.8  # the standing points, all at the origin, would pull it far down
+    pair = stats["mirror_pairs"][0]
+    assert pair["mirror_distance"] == pytest.approx(0.0, abs=0.05) and pair["relative_distance"] > 1.0
+
+
 def test_embedding_is_deterministic() -> None:
     """Same latents, same seed: the same 2-D embedding."""
     mu = _clustered(0.5).mu
