@@ -33,5 +33,5 @@ def make_clip(name: str, difficulty: str, seconds: float, arm_wave_rad: float, s
     return MotionClip(name=name, captions=(name.replace("_", " "),), difficulty=difficulty, fps=fps,
                       root_pos_w=root, root_quat_wxyz=qpos[:, 3:7].copy(),
                       root_lin_vel_w=np.gradient(root, 1 / fps, axis=0), root_ang_vel_w=np.zeros_like(root),
-                      joint_pos=joint, joint_vel=np.gradient(joint, 1 / fps, axis=0), keypoints_pos_w=kp,
-                      keypoints_pos_b=kp - root[:, None, :])
+                      joint_pos=joint, joint_vel=np.gradient(joint, 1 / fps, axis=0), keypoint_pos_w=kp,
+                      keypoint_pos_b=kp - root[:, None, :])

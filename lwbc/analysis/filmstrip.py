@@ -68,8 +68,8 @@ def render_frames(rollout: Any, steps: np.ndarray, width: int, height: int, came
             data.qpos[:] = rollout.qpos[int(step)]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
-            if rollout.reference_keypoints_pos_w is not None:
-                _add_reference_markers(renderer.scene, rollout.reference_keypoints_pos_w[int(step)])
+            if rollout.reference_keypoint_pos_w is not None:
+                _add_reference_markers(renderer.scene, rollout.reference_keypoint_pos_w[int(step)])
             images.append(renderer.render().copy())
     finally:
         renderer.close()

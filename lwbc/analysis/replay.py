@@ -75,11 +75,11 @@ def robot_keypoints(model: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
 def summarize_rollout(rollout: Rollout) -> dict[str, Any]:
     """Commands, duration, falls and metrics of a recorded rollout (no rendering)."""
     keypoints = None
-    if rollout.reference_keypoints_pos_w is not None:
+    if rollout.reference_keypoint_pos_w is not None:
         keypoints = robot_keypoints(build_replay_model(rollout), rollout.qpos)
     summary = summarize_steps(rollout.time_s, rollout.qpos, rollout.targets_rad, rollout.joint_vel,
                               rollout.command_index, rollout.commands, rollout.dt_s, rollout.fallen,
-                              rollout.sim_failed, keypoints, rollout.reference_keypoints_pos_w)
+                              rollout.sim_failed, keypoints, rollout.reference_keypoint_pos_w)
     head = rollout.records["lwbc"]
     summary.update({"file": str(rollout.path), "complete": rollout.complete, "warning": rollout.warning,
                     "suite": head.get("suite", ""), "seed": int(head["seed"]) if head.get("seed") else None,
@@ -150,8 +150,8 @@ def render_rollout(rollout: Rollout, out: str | os.PathLike[str], width: int = 6
             data.qpos[:] = rollout.qpos[step]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
-            if rollout.reference_keypoints_pos_w is not None:
-                _add_reference_markers(renderer.scene, rollout.reference_keypoints_pos_w[step])
+            if rollout.reference_keypoint_pos_w is not None:
+                _add_reference_markers(renderer.scene, rollout.reference_keypoint_pos_w[step])
             frame = renderer.render()
             if video is not None:
                 video.append_data(frame)

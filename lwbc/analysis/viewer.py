@@ -138,15 +138,15 @@ def view_rollout(path: str, host: str = "127.0.0.1", port: int = 8080, serve_s: 
     steps, dt = len(rollout.time_s), rollout.dt_s
     base_xy_speed = np.r_[0.0, np.linalg.norm(np.diff(rollout.qpos[:, :2], axis=0), axis=1) / dt]
     kp_err = None
-    if rollout.reference_keypoints_pos_w is not None:
+    if rollout.reference_keypoint_pos_w is not None:
         own = robot_keypoints(model, rollout.qpos)
-        kp_err = np.linalg.norm(own - rollout.reference_keypoints_pos_w, axis=-1).mean(axis=1)
+        kp_err = np.linalg.norm(own - rollout.reference_keypoint_pos_w, axis=-1).mean(axis=1)
     server = _server(host, port, f"lwbc view {Path(path).name}")
     robot = RobotNodes(server, model, "robot", ROBOT_RGB)
     ghost = (RobotNodes(server, model, "reference", tuple(int(255 * c) for c in GHOST_RGBA[:3]), GHOST_RGBA[3])
              if rollout.reference_qpos is not None else None)
-    markers = KeypointNodes(server, rollout.reference_keypoints_pos_w.shape[1]) \
-        if ghost is None and rollout.reference_keypoints_pos_w is not None else None
+    markers = KeypointNodes(server, rollout.reference_keypoint_pos_w.shape[1]) \
+        if ghost is None and rollout.reference_keypoint_pos_w is not None else None
     head = rollout.records["lwbc"]
     server.gui.add_markdown(f"**{Path(path).name}**  \n{head.get('policy_kind', '')} policy, suite "
                             f"{head.get('suite', '')}, {steps} steps ({steps * dt:.2f} s)")
@@ -165,7 +165,7 @@ def view_rollout(path: str, host: str = "127.0.0.1", port: int = 8080, serve_s: 
         if ghost is not None:
             ghost.pose(rollout.reference_qpos[k])
         if markers is not None:
-            markers.place(rollout.reference_keypoints_pos_w[k])
+            markers.place(rollout.reference_keypoint_pos_w[k])
         ci = int(rollout.command_index[k])
         cmd = rollout.commands[ci] if ci < len(rollout.commands) else {"text": ""}
         command_md.content = f"**command {ci + 1}**: {cmd.get('text') or '(none)'}"

@@ -52,7 +52,7 @@ def clip_signature(clip, frames: int, dt_s: float) -> Signature:
     """Signature of a library clip's first ``frames`` frames at spacing ``dt_s`` (its last frame held)."""
     stride = max(1, int(round(dt_s * float(clip.fps))))
     index = np.minimum(np.arange(max(frames, 2)) * stride, clip.num_frames - 1)
-    return keypoint_signature(clip.root_pos_w[index], clip.root_quat_wxyz[index], clip.keypoints_pos_w[index],
+    return keypoint_signature(clip.root_pos_w[index], clip.root_quat_wxyz[index], clip.keypoint_pos_w[index],
                               stride / float(clip.fps))
 
 

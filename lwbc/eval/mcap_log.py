@@ -315,7 +315,7 @@ class RolloutWriter:
 
     def log_step(self, time_s: float, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
                  command: Mapping[str, Any], latent: np.ndarray | None = None,
-                 reference_keypoints_pos_w: np.ndarray | None = None, fallen: bool = False,
+                 reference_keypoint_pos_w: np.ndarray | None = None, fallen: bool = False,
                  sim_failed: bool = False, torques_nm: np.ndarray | None = None,
                  reference_qpos: np.ndarray | None = None) -> None:
         """Record one control step: the state at ``time_s`` and what the policy did from it.
@@ -347,8 +347,8 @@ class RolloutWriter:
         self._write("/command", ns, cmd)
         if latent is not None:
             self._write("/latent", ns, {"timestamp": stamp, "values": np.asarray(latent, np.float64).ravel().tolist()})
-        if reference_keypoints_pos_w is not None:
-            ref = np.asarray(reference_keypoints_pos_w, np.float64).reshape(len(KEYPOINT_NAMES), 3)
+        if reference_keypoint_pos_w is not None:
+            ref = np.asarray(reference_keypoint_pos_w, np.float64).reshape(len(KEYPOINT_NAMES), 3)
             self._write("/reference/keypoints", ns, {
                 "timestamp": stamp, "frame_id": WORLD_FRAME, "name": list(KEYPOINT_NAMES),
                 "positions": [dict(zip("xyz", p)) for p in ref.tolist()]})
@@ -357,7 +357,7 @@ class RolloutWriter:
         if self.cfg.log_tf:
             self._write("/tf", ns, {"transforms": self._transforms(stamp, qpos)})
         self._log_foxglove(time_s, ns, qpos, qvel, np.asarray(targets_rad, np.float64), cmd, torques_nm,
-                           reference_keypoints_pos_w, reference_qpos, fallen, sim_failed)
+                           reference_keypoint_pos_w, reference_qpos, fallen, sim_failed)
         self._sequence += 1
         if self.cfg.flush_every_s and time_s - self._last_flush_s >= self.cfg.flush_every_s:
             self._writer.flush()

@@ -52,7 +52,7 @@ class Rollout:
     """Commands seen in the file (``text``, ``start_s``, ``duration_s``), by index."""
     latent: np.ndarray | None
     """(T, L) policy latent, or None when not recorded."""
-    reference_keypoints_pos_w: np.ndarray | None
+    reference_keypoint_pos_w: np.ndarray | None
     """(T, 7, 3) reference keypoints, or None when the rollout had no reference."""
     reference_qpos: np.ndarray | None
     """(T, nq) reference robot state (the ghost), or None when not recorded (format 1, or no reference pose)."""
@@ -166,7 +166,7 @@ def read_rollout(path: str | os.PathLike[str]) -> Rollout:
                    targets_rad=np.array([by_topic["/action"][t]["target_rad"] for t in stamps], np.float64),
                    command_index=np.array([int(c["index"]) for c in cmd], np.int64),
                    commands=[commands[i] for i in sorted(commands)], latent=latent,
-                   reference_keypoints_pos_w=reference, reference_qpos=reference_qpos, fallen=np.array([bool(s["fallen"]) for s in status]),
+                   reference_keypoint_pos_w=reference, reference_qpos=reference_qpos, fallen=np.array([bool(s["fallen"]) for s in status]),
                    sim_failed=np.array([bool(s["sim_failed"]) for s in status]), complete=complete, warning=warning)
 
 

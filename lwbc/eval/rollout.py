@@ -56,8 +56,8 @@ FIDELITY_KEYS: tuple[str, ...] = ("family", "family_source", "family_caption", "
 def summarize_steps(time_s: np.ndarray, qpos: np.ndarray, targets_rad: np.ndarray, joint_vel: np.ndarray,
                     command_index: np.ndarray, commands: list[dict[str, Any]], dt_s: float,
                     fallen: np.ndarray, sim_failed: np.ndarray,
-                    keypoints_pos_w: np.ndarray | None = None,
-                    reference_keypoints_pos_w: np.ndarray | None = None) -> dict[str, Any]:
+                    keypoint_pos_w: np.ndarray | None = None,
+                    reference_keypoint_pos_w: np.ndarray | None = None) -> dict[str, Any]:
     """Summary numbers of a recorded rollout (shared by ``lwbc run`` and ``lwbc replay --summary``).
 
     ``commands`` are dicts with ``text``, ``start_s`` and ``duration_s``; per command the
@@ -83,11 +83,11 @@ def summarize_steps(time_s: np.ndarray, qpos: np.ndarray, targets_rad: np.ndarra
             "mean_action_rate_rad_per_s": (float(np.mean(np.abs(np.diff(targets_rad, axis=0)))) / dt_s
                                            if steps > 1 else 0.0),
         })
-    if keypoints_pos_w is not None and reference_keypoints_pos_w is not None and steps:
-        err = np.linalg.norm(keypoints_pos_w - reference_keypoints_pos_w, axis=-1)
+    if keypoint_pos_w is not None and reference_keypoint_pos_w is not None and steps:
+        err = np.linalg.norm(keypoint_pos_w - reference_keypoint_pos_w, axis=-1)
         out["mean_keypoint_err_m"] = float(np.mean(err))
-        out["mean_keypoint_tracking"] = float(np.mean(compute_keypoint_tracking(keypoints_pos_w,
-                                                                                reference_keypoints_pos_w)))
+        out["mean_keypoint_tracking"] = float(np.mean(compute_keypoint_tracking(keypoint_pos_w,
+                                                                               reference_keypoint_pos_w)))
     onsets = fall_onsets(fallen)
     per_command = []
     for i, c in enumerate(commands):
@@ -161,7 +161,7 @@ def plan_families(plan: Plan, clips: list, encode: Callable[[list[str]], np.ndar
 
 
 def plan_fidelity(families: list[dict[str, Any]], command_index: np.ndarray, qpos: np.ndarray,
-                  keypoints_pos_w: np.ndarray, fallen: np.ndarray, dt_s: float, clips: list) -> list[dict[str, Any]]:
+                  keypoint_pos_w: np.ndarray, fallen: np.ndarray, dt_s: float, clips: list) -> list[dict[str, Any]]:
     """Per plan line (``families`` from :func:`plan_families`): family, signature, checks, ``command_fidelity``."""
     references = ReferenceSignatures(clips)
     out: list[dict[str, Any]] = []
@@ -171,7 +171,7 @@ def plan_fidelity(families: list[dict[str, Any]], command_index: np.ndarray, qpo
         entry.update({"signature": None, "command_fidelity": None, "fidelity_passed": None, "reference_clip": None,
                       "checks": []})
         if rows.size >= 2:
-            sig = keypoint_signature(qpos[rows, :3], qpos[rows, 3:7], keypoints_pos_w[rows], dt_s, fallen[rows])
+            sig = keypoint_signature(qpos[rows, :3], qpos[rows, 3:7], keypoint_pos_w[rows], dt_s, fallen[rows])
             entry["signature"] = sig.to_dict()
             fid = references.score(str(entry["family"]), sig, int(rows.size), dt_s)
             if fid is not None:
@@ -268,7 +268,7 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
                                 fallen=bool(is_fallen(qpos[None, :3], qpos[None, 3:7])[0]),
                                 sim_failed=failed_log[k], torques_nm=sim.actuator_torque[0],
                                 reference_qpos=None if shown is None else shown[0],
-                                reference_keypoints_pos_w=None if shown is None else shown[1])
+                                reference_keypoint_pos_w=None if shown is None else shown[1])
         fallen = is_fallen(qpos_log[:, :3], qpos_log[:, 3:7])
         summary = summarize_steps(time_s, qpos_log, targets_log, joint_vel_log, command_index, commands, dt,
                                   fallen, failed_log)

@@ -133,7 +133,7 @@ class EpisodeRecorder:
             raise
 
     def log(self, step: int, active: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
-            latent: np.ndarray | None, reference_keypoints_pos_w: np.ndarray, sim_failed: np.ndarray,
+            latent: np.ndarray | None, reference_keypoint_pos_w: np.ndarray, sim_failed: np.ndarray,
             torques_nm: np.ndarray | None = None, reference_qpos: np.ndarray | None = None) -> None:
         """Record control step ``step`` of the active worlds: the state before it, what was applied, the
         torques it produced and (clip episodes) the reference robot state of that instant."""
@@ -143,7 +143,7 @@ class EpisodeRecorder:
             if writer is not None:
                 writer.log_step(step * self.dt_s, qpos[w], qvel[w], targets_rad[w], self.commands[w],
                                 latent=None if latent is None else latent[w],
-                                reference_keypoints_pos_w=reference_keypoints_pos_w[w] if self.with_reference else None,
+                                reference_keypoint_pos_w=reference_keypoint_pos_w[w] if self.with_reference else None,
                                 fallen=bool(fallen[w]),
                                 sim_failed=bool(sim_failed[w]),
                                 torques_nm=None if torques_nm is None else torques_nm[w],

@@ -106,14 +106,14 @@ def clip_from_result(motion: HumanMotion, result: RetargetResult) -> MotionClip:
     qpos, dt_s = result.qpos, 1.0 / result.fps
     root_pos, quat = qpos[:, :3], qpos[:, 3:7]
     rot_wb = Rotation.from_quat(quat, scalar_first=True).as_matrix()
-    kp_w = result.keypoints_pos_w
+    kp_w = result.keypoint_pos_w
     kp_b = np.einsum("tji,tkj->tki", rot_wb, kp_w - root_pos[:, None, :])
     source = {**motion.source, "source_fps": motion.fps, "source_frames": motion.num_frames}
     return MotionClip(
         name=motion.name, captions=tuple(motion.captions), difficulty=motion.difficulty, fps=result.fps,
         root_pos_w=root_pos, root_quat_wxyz=quat, root_lin_vel_w=np.gradient(root_pos, dt_s, axis=0),
         root_ang_vel_w=angular_velocity_w(quat, result.fps), joint_pos=qpos[:, 7:],
-        joint_vel=np.gradient(qpos[:, 7:], dt_s, axis=0), keypoints_pos_w=kp_w, keypoints_pos_b=kp_b,
+        joint_vel=np.gradient(qpos[:, 7:], dt_s, axis=0), keypoint_pos_w=kp_w, keypoint_pos_b=kp_b,
         source=source, stats=result.stats,
     )
 

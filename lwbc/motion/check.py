@@ -230,7 +230,7 @@ class FeasibilityChecker:
         """The feasibility report of one clip (see the module notes), with its verdict."""
         cfg, fps = self.cfg, clip.fps
         qpos = np.concatenate([clip.root_pos_w, clip.root_quat_wxyz, clip.joint_pos], axis=1).astype(np.float64)
-        bad = ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(clip.keypoints_pos_w).reshape(clip.num_frames, -1).all(1)
+        bad = ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(clip.keypoint_pos_w).reshape(clip.num_frames, -1).all(1)
         if bad.any():
             raise LwbcError(f"clip {clip.name!r}: non-finite joint or root values at frame {int(np.argmax(bad))} "
                             "(NaN or infinite); rebuild the library")
@@ -265,7 +265,7 @@ class FeasibilityChecker:
             slides.append(slide[planted])
         float_m, slide_m = np.concatenate(floats), np.concatenate(slides)
 
-        kp_speed = np.linalg.norm(np.diff(clip.keypoints_pos_w.astype(np.float64), axis=0), axis=-1).max(axis=1) * fps
+        kp_speed = np.linalg.norm(np.diff(clip.keypoint_pos_w.astype(np.float64), axis=0), axis=-1).max(axis=1) * fps
         start = max(1, int(round(cfg.start_window_s * fps)))
         agile = is_agile(clip.name, clip.captions)
         report = {

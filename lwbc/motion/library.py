@@ -10,8 +10,11 @@ Layout (numpy only, nothing pickled; ``np.load(..., allow_pickle=False)`` reads 
   ``num_frames`` (its row range in the arrays below).
 - Frame arrays, all clips concatenated along axis 0 (float32): ``root_pos_w`` (N, 3),
   ``root_quat_wxyz`` (N, 4), ``root_lin_vel_w`` (N, 3), ``root_ang_vel_w`` (N, 3),
-  ``joint_pos`` (N, D), ``joint_vel`` (N, D), ``keypoints_pos_w`` (N, 7, 3) and
-  ``keypoints_pos_b`` (N, 7, 3) (keypoints in the base frame: R_base^T (p_w - root_pos_w)).
+  ``joint_pos`` (N, D), ``joint_vel`` (N, D), ``keypoint_pos_w`` (N, 7, 3) and
+  ``keypoint_pos_b`` (N, 7, 3) (keypoints in the base frame: R_base^T (p_w - root_pos_w)).
+
+Format version 1 differs only in two array names (``keypoints_pos_w``, ``keypoints_pos_b``); it
+still reads, its arrays mapped to the current names.
 
 This module deliberately imports neither MuJoCo nor the solver, so training and evaluation
 can read a library without the building code.
@@ -28,15 +31,22 @@ import numpy as np
 
 from lwbc.errors import LwbcError, choices_message
 
-FORMAT_VERSION = 1
-"""Bumped whenever the layout changes; loading another version fails naming both."""
+FORMAT_VERSION = 2
+"""Bumped whenever the layout changes (2 renamed the keypoint arrays); loading a version not in
+:data:`READABLE_FORMAT_VERSIONS` fails naming it and ours."""
+READABLE_FORMAT_VERSIONS: tuple[int, ...] = (1, 2)
+"""Versions :func:`load_motion_library` reads."""
 LIBRARY_KIND = "lwbc_motion_library"
 
 FRAME_ARRAYS: dict[str, tuple[int | str, ...]] = {
     "root_pos_w": (3,), "root_quat_wxyz": (4,), "root_lin_vel_w": (3,), "root_ang_vel_w": (3,),
-    "joint_pos": ("D",), "joint_vel": ("D",), "keypoints_pos_w": ("K", 3), "keypoints_pos_b": ("K", 3),
+    "joint_pos": ("D",), "joint_vel": ("D",), "keypoint_pos_w": ("K", 3), "keypoint_pos_b": ("K", 3),
 }
 """Per-frame arrays of a clip and their trailing shapes (D joints, K keypoints)."""
+_OLD_ARRAY_NAMES: dict[int, dict[str, str]] = {
+    1: {"keypoint_pos_w": "keypoints_pos_w", "keypoint_pos_b": "keypoints_pos_b"},
+}
+"""Per older format version, the name a frame array was stored under where it differs from today's."""
 
 
 @dataclass(frozen=True)
@@ -59,9 +69,9 @@ class MotionClip:
     """(T, D) joint angles in the library's joint order, rad."""
     joint_vel: np.ndarray
     """(T, D) joint velocities, rad/s."""
-    keypoints_pos_w: np.ndarray
+    keypoint_pos_w: np.ndarray
     """(T, 7, 3) tracked keypoints, world frame."""
-    keypoints_pos_b: np.ndarray
+    keypoint_pos_b: np.ndarray
     """(T, 7, 3) tracked keypoints, base frame."""
     source: dict = field(default_factory=dict)
     """Provenance: loader, file, frame range, ..."""
@@ -175,9 +185,11 @@ def _read_header(data: np.lib.npyio.NpzFile, path: Path) -> dict:
     if not isinstance(header, dict) or header.get("kind") != LIBRARY_KIND:
         raise LwbcError(f"{path}: not an lwbc motion library (header kind is not {LIBRARY_KIND!r})")
     version = header.get("format_version")
-    if version != FORMAT_VERSION:
+    if version not in READABLE_FORMAT_VERSIONS:
+        readable = " or ".join(str(v) for v in READABLE_FORMAT_VERSIONS)
         raise LwbcError(f"{path}: motion library format_version {version} is not supported; this lwbc "
-                        f"reads format_version {FORMAT_VERSION} (rebuild it with `lwbc motion build`)")
+                        f"writes format_version {FORMAT_VERSION} and reads {readable} "
+                        "(rebuild it with `lwbc motion build`)")
     return header
 
 
@@ -207,15 +219,18 @@ def load_motion_library(path: str | Path) -> MotionLibrary:
 def _read_library(data: np.lib.npyio.NpzFile, path: Path) -> MotionLibrary:
     """The library held by an open archive (header checked, arrays finite)."""
     header = _read_header(data, path)
-    missing = [k for k in FRAME_ARRAYS if k not in data.files]
+    # older versions stored some arrays under other names: read those, keep today's names
+    renamed = _OLD_ARRAY_NAMES.get(int(header["format_version"]), {})
+    stored = {k: renamed.get(k, k) for k in FRAME_ARRAYS}
+    missing = [name for name in stored.values() if name not in data.files]
     if missing:
         raise LwbcError(f"{path}: motion library is missing arrays: {', '.join(missing)}")
     try:
-        arrays = {k: data[k] for k in FRAME_ARRAYS}
+        arrays = {k: data[name] for k, name in stored.items()}
         for key, array in arrays.items():
             if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
                 bad = int(np.sum(~np.isfinite(array)))
-                raise LwbcError(f"{path}: motion library array {key!r} holds {bad} NaN or infinite values")
+                raise LwbcError(f"{path}: motion library array {stored[key]!r} holds {bad} NaN or infinite values")
         robot = header["robot"]
         clips = tuple(
             MotionClip(name=m["name"], captions=tuple(m["captions"]), difficulty=m["difficulty"],

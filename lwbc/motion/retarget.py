@@ -42,7 +42,7 @@ class RetargetResult:
 
     qpos: np.ndarray
     """(T, nq) base position, base quaternion (w, x, y, z), joint angles in canonical order."""
-    keypoints_pos_w: np.ndarray
+    keypoint_pos_w: np.ndarray
     """(T, 7, 3) tracked keypoints of the robot, ``KEYPOINT_NAMES`` order."""
     targets: RetargetTargets
     fps: float
@@ -183,7 +183,7 @@ class G1Retargeter(RetargetProblem):
             stats["conditioned_keypoint_err_m"] = float(
                 np.linalg.norm(kin.pos_w[:, :nk] - targets.pos_w[:, :nk], axis=-1).mean())
             stats["planted_share"] = float(targets.planted.mean())
-        return RetargetResult(qpos=qpos, keypoints_pos_w=kin.pos_w[:, :len(KEYPOINT_NAMES)].copy(),
+        return RetargetResult(qpos=qpos, keypoint_pos_w=kin.pos_w[:, :len(KEYPOINT_NAMES)].copy(),
                               targets=targets, fps=self.cfg.fps, stats=stats)
 
     def statistics(self, qpos: np.ndarray, kin: Kinematics, targets: RetargetTargets, info: dict) -> dict:

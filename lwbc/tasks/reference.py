@@ -26,7 +26,7 @@ class ClipLike(Protocol):
     root_quat_wxyz: np.ndarray  # (T, 4) w, x, y, z
     joint_pos: np.ndarray       # (T, J) absolute joint angles
     joint_vel: np.ndarray       # (T, J)
-    keypoints_pos_w: np.ndarray  # (T, K, 3)
+    keypoint_pos_w: np.ndarray  # (T, K, 3)
 
 
 @dataclass(frozen=True)
@@ -99,12 +99,12 @@ class ReferenceMotions:
         self.root_quat_w = np.concatenate([c.root_quat_wxyz for c in clips])
         self.joint_pos = np.concatenate([c.joint_pos for c in clips])
         self.joint_vel = np.concatenate([c.joint_vel for c in clips])
-        self.keypoint_pos_w = np.concatenate([c.keypoints_pos_w for c in clips])
+        self.keypoint_pos_w = np.concatenate([c.keypoint_pos_w for c in clips])
         self.root_lin_vel_w = np.concatenate([np.gradient(c.root_pos_w, 1.0 / self.fps, axis=0)
                                               if len(c.root_pos_w) > 1 else np.zeros_like(c.root_pos_w)
                                               for c in clips])
         self.root_ang_vel_w = np.concatenate([_angular_velocity_w(c.root_quat_wxyz, self.fps) for c in clips])
-        feet = [np.asarray(c.keypoints_pos_w)[:, FOOT_KEYPOINTS] for c in clips]
+        feet = [np.asarray(c.keypoint_pos_w)[:, FOOT_KEYPOINTS] for c in clips]
         self.foot_vel_w = np.concatenate([np.gradient(f, 1.0 / self.fps, axis=0) if len(f) > 1 else np.zeros_like(f)
                                           for f in feet])
         """(F, 2, 3) left/right foot keypoint velocities, world frame."""

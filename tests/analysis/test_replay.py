@@ -163,7 +163,7 @@ def test_reference_tracking_metrics_from_logged_reference(tmp_path: Path) -> Non
         for k in range(4):
             writer.log_step(0.02 * k, qpos[k], np.zeros(model.nv), qpos[k, 7:],
                             {"text": "walk", "index": 0, "start_s": 0.0, "duration_s": 0.08},
-                            reference_keypoints_pos_w=own[k] + (0.1 if k == 3 else 0.0))
+                            reference_keypoint_pos_w=own[k] + (0.1 if k == 3 else 0.0))
     s = replay.summarize_rollout(replay.read_rollout(tmp_path / "ref.mcap"))
     assert s["mean_keypoint_err_m"] == pytest.approx(0.1 * np.sqrt(3) / 4, rel=1e-6)
     assert s["base_travel_m"] == pytest.approx(0.3) and s["falls"] == 0

@@ -60,7 +60,7 @@ def rollout_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
             ref[1] += 0.4
             writer.log_step(0.02 * k, q, np.zeros(model.nv), q[7:], {"text": "walk forward", "index": 0,
                                                                       "start_s": 0.0, "duration_s": 1.0},
-                            reference_keypoints_pos_w=np.zeros((7, 3)), reference_qpos=ref,
+                            reference_keypoint_pos_w=np.zeros((7, 3)), reference_qpos=ref,
                             torques_nm=np.zeros(27))
     return out
 

@@ -137,6 +137,6 @@ def test_version_1_files_still_replay() -> None:
 
     rollout = read_rollout(V1_FILE)
     assert rollout.records["lwbc"]["format_version"] == "1" and rollout.qpos.shape == (10, 34)
-    assert rollout.reference_qpos is None and rollout.reference_keypoints_pos_w is not None
+    assert rollout.reference_qpos is None and rollout.reference_keypoint_pos_w is not None
     assert summarize_rollout(rollout)["steps"] == 10
     assert "/robot/geometry" not in read_channels(V1_FILE)

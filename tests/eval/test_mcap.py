@@ -184,7 +184,7 @@ def test_writer_records_reference_keypoints_with_lz4(tmp_path: Path) -> None:
         for k in range(3):
             writer.log_step(0.02 * k, model.key("home").qpos, np.zeros(model.nv), model.key("home").qpos[7:],
                             {"text": "stand", "index": 0, "start_s": 0.0, "duration_s": 0.06},
-                            reference_keypoints_pos_w=ref + k)
+                            reference_keypoint_pos_w=ref + k)
     msgs = messages(tmp_path / "ref.mcap")
     assert "/tf" not in msgs and "/latent" not in msgs
     last = msgs["/reference/keypoints"][2][1]

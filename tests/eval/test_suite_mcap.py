@@ -43,7 +43,7 @@ def test_suite_with_mcap_writes_one_readable_file_per_episode(tmp_path, library_
     n = steps[("cvae", "sway#s1")]
     assert student.complete and len(student.time_s) == n and student.qpos.shape == (n, 34)
     assert student.commands[0]["text"] == "sway" and student.latent is not None
-    assert student.reference_keypoints_pos_w is not None and student.reference_keypoints_pos_w.shape == (n, 7, 3)
+    assert student.reference_keypoint_pos_w is not None and student.reference_keypoint_pos_w.shape == (n, 7, 3)
     head = student.records["lwbc"]
     assert head["suite"] == "rec" and head["seed"] == "1" and head["episode"] == "sway#s1"
     assert head["checkpoint_sha256"] == load_eval_policy(str(student_ckpt)).sha256
@@ -64,7 +64,7 @@ def test_recorded_reference_keypoints_start_at_the_clip(tmp_path, eval_clips) ->
     list(run_batch(suite, eval_clips, load_eval_policy("test:reference"), episodes, 0, mcap_dir=tmp_path))
     rollout = read_rollout(episode_mcap_path(tmp_path, episodes[1], "clips"))
     clip = eval_clips[episodes[1].clip_index]
-    np.testing.assert_allclose(rollout.reference_keypoints_pos_w[0], clip.keypoints_pos_w[0], atol=1e-9)
+    np.testing.assert_allclose(rollout.reference_keypoint_pos_w[0], clip.keypoint_pos_w[0], atol=1e-9)
     np.testing.assert_allclose(rollout.time_s, np.arange(5) * 0.02, atol=1e-9)
     np.testing.assert_allclose(rollout.qpos[0, :3], clip.root_pos_w[0], atol=0.05)
 
@@ -105,5 +105,5 @@ def test_command_episodes_record_no_reference(tmp_path, eval_clips, student_ckpt
     (episode,) = plan_episodes(suite, eval_clips, 0.02)
     list(run_batch(suite, eval_clips, load_eval_policy(str(student_ckpt)), [episode], 0, mcap_dir=tmp_path))
     rollout = read_rollout(episode_mcap_path(tmp_path, episode, "commands"))
-    assert rollout.reference_keypoints_pos_w is None and rollout.commands[0]["text"] == "wave the right hand"
+    assert rollout.reference_keypoint_pos_w is None and rollout.commands[0]["text"] == "wave the right hand"
     assert len(rollout.time_s) == 5 and rollout.latent is not None

@@ -57,8 +57,8 @@ def test_keypoints_in_base_frame_match_world(tmp_path: Path, monkeypatch: pytest
     assert cli.main(["motion", "build", "--source", "builtin", "--out", str(tmp_path / "l.npz")]) == 0
     clip = load_motion_library(tmp_path / "l.npz").clips[0]
     rot = Rotation.from_quat(clip.root_quat_wxyz, scalar_first=True)
-    back_w = np.stack([rot.apply(clip.keypoints_pos_b[:, k]) for k in range(7)], 1) + clip.root_pos_w[:, None]
-    assert np.allclose(back_w, clip.keypoints_pos_w, atol=1e-5)
+    back_w = np.stack([rot.apply(clip.keypoint_pos_b[:, k]) for k in range(7)], 1) + clip.root_pos_w[:, None]
+    assert np.allclose(back_w, clip.keypoint_pos_w, atol=1e-5)
 
 
 def test_info_prints_the_clip_table(tmp_path: Path, capsys: pytest.CaptureFixture,

@@ -25,7 +25,7 @@ def make_clip(name: str, num: int, seed: int) -> MotionClip:
         root_pos_w=rng.normal(size=(num, 3)), root_quat_wxyz=quat / np.linalg.norm(quat, axis=1, keepdims=True),
         root_lin_vel_w=rng.normal(size=(num, 3)), root_ang_vel_w=rng.normal(size=(num, 3)),
         joint_pos=rng.normal(size=(num, 27)), joint_vel=rng.normal(size=(num, 27)),
-        keypoints_pos_w=rng.normal(size=(num, 7, 3)), keypoints_pos_b=rng.normal(size=(num, 7, 3)),
+        keypoint_pos_w=rng.normal(size=(num, 7, 3)), keypoint_pos_b=rng.normal(size=(num, 7, 3)),
         source={"loader": "test", "file": f"{name}.bvh", "first_frame": 1},
         stats={"mean_keypoint_err_m": 0.01 * seed, "joint_limit_violations": 0},
     )
@@ -48,8 +48,8 @@ def test_library_round_trips(tmp_path: Path) -> None:
     for a, b in zip(lib.clips, back.clips):
         assert (a.name, a.captions, a.difficulty, a.source, a.stats) == (b.name, b.captions, b.difficulty,
                                                                          b.source, b.stats)
-        for key in ("root_pos_w", "root_quat_wxyz", "joint_pos", "joint_vel", "keypoints_pos_w",
-                    "keypoints_pos_b", "root_lin_vel_w", "root_ang_vel_w"):
+        for key in ("root_pos_w", "root_quat_wxyz", "joint_pos", "joint_vel", "keypoint_pos_w",
+                    "keypoint_pos_b", "root_lin_vel_w", "root_ang_vel_w"):
             assert np.array_equal(getattr(a, key).astype(np.float32), getattr(b, key)), key
 
 
@@ -77,6 +77,58 @@ def test_other_format_version_names_both_versions(tmp_path: Path) -> None:
     rewrite_header(path, format_version=FORMAT_VERSION + 6)
     with pytest.raises(LwbcError, match=rf"format_version {FORMAT_VERSION + 6}.*format_version {FORMAT_VERSION}"):
         load_motion_library(path)
+    rewrite_header(path, format_version=0)
+    with pytest.raises(LwbcError) as caught:
+        load_motion_library(path)
+    assert "\n" not in str(caught.value) and "format_version 0 is not supported" in str(caught.value)
+
+
+def test_writer_writes_version_2_with_keypoint_pos_arrays(tmp_path: Path) -> None:
+    """Today's files are format_version 2 and store the keypoints as keypoint_pos_w / keypoint_pos_b."""
+    path = make_library().save(tmp_path / "lib.npz")
+    with np.load(path, allow_pickle=False) as data:
+        header, names = json.loads(str(data["header"][()])), set(data.files)
+    assert FORMAT_VERSION == 2 and header["format_version"] == 2
+    assert {"keypoint_pos_w", "keypoint_pos_b"} <= names and not names & {"keypoints_pos_w", "keypoints_pos_b"}
+
+
+def write_version_1(library: MotionLibrary, path: Path) -> None:
+    """``library`` as a format_version 1 file: the keypoint arrays under their old names."""
+    library.save(path)
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    for name in ("keypoint_pos_w", "keypoint_pos_b"):
+        arrays[name.replace("keypoint_", "keypoints_")] = arrays.pop(name)
+    header = json.loads(str(arrays["header"][()]))
+    header["format_version"] = 1
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(path, **arrays)
+
+
+def test_version_1_file_loads_with_identical_arrays(tmp_path: Path) -> None:
+    """A library written before the keypoint arrays were renamed must load with the same arrays."""
+    lib = make_library()
+    current = MotionLibrary.load(lib.save(tmp_path / "v2.npz"))
+    write_version_1(lib, tmp_path / "v1.npz")
+    with np.load(tmp_path / "v1.npz", allow_pickle=False) as data:
+        assert "keypoints_pos_w" in data.files and "keypoint_pos_w" not in data.files
+    old = load_motion_library(tmp_path / "v1.npz")
+    assert old.format_version == 1 and old.names == current.names
+    for a, b in zip(current.clips, old.clips):
+        assert (a.name, a.captions, a.source, a.stats, a.check) == (b.name, b.captions, b.source, b.stats, b.check)
+        for key in ("root_pos_w", "root_quat_wxyz", "root_lin_vel_w", "root_ang_vel_w", "joint_pos", "joint_vel",
+                    "keypoint_pos_w", "keypoint_pos_b"):
+            assert getattr(b, key).dtype == getattr(a, key).dtype and np.array_equal(getattr(a, key), getattr(b, key)), key
+
+
+def test_version_1_file_missing_an_old_array_names_it(tmp_path: Path) -> None:
+    """A damaged version 1 file must name the array it lacks by the name version 1 uses."""
+    write_version_1(make_library(), tmp_path / "v1.npz")
+    with np.load(tmp_path / "v1.npz", allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if k != "keypoints_pos_b"}
+    np.savez(tmp_path / "v1.npz", **arrays)
+    with pytest.raises(LwbcError, match="missing arrays: keypoints_pos_b"):
+        load_motion_library(tmp_path / "v1.npz")
 
 
 @pytest.mark.parametrize("kind", ["text", "npz_without_header", "npy", "other_kind"])

@@ -303,7 +303,7 @@ def test_cmu_wave_keeps_the_feet_planted(cmu_results: dict, manifest: list[dict]
     """Waving hello must not move the feet: each foot stays within 5 cm and touches the floor."""
     wave = next(e["cmu_trial"] for e in manifest if "wave" in e["cmu_description"].lower())
     _, result = cmu_results[wave]
-    feet = result.keypoints_pos_w[:, [5, 6]]
+    feet = result.keypoint_pos_w[:, [5, 6]]
     drift_m = np.linalg.norm(feet[:, :, :2] - feet[:1, :, :2], axis=-1)
     assert drift_m.max() < 0.05
     # The source's right foot rocks on its heel (its toe joint rises 10 cm), so the robot's may
