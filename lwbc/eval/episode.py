@@ -62,7 +62,7 @@ class EpisodeBuffer:
         offset = task.ref_offset_w
         values = {"kp": sim.keypoint_pos_w, "kp_ref": ref.keypoint_pos_w + offset[:, None, :],
                   "q": sim.joint_pos, "q_ref": ref.joint_pos, "root": sim.sensor_base_pos_w,
-                  "root_ref": ref.root_pos_w + offset, "quat": sim.base_quat_w, "quat_ref": ref.root_quat_w,
+                  "root_ref": ref.root_pos_w + offset, "quat": sim.base_quat_w, "quat_ref": ref.root_quat_wxyz,
                   "foot_vel": sim.foot_lin_vel_w, "foot_force": sim.foot_contact_force}
         for key, value in values.items():
             self.arrays[key][:, t] = value

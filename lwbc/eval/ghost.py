@@ -53,7 +53,7 @@ class CommandGhost:
             return None
         first = self.ref.frame(np.array([clip]), np.array([0.0]))
         if self._anchor is None or self._anchor[0] != command_index:
-            shift = float(yaw_of_quat(robot_qpos[3:7])) - float(yaw_of_quat(first.root_quat_w[0]))
+            shift = float(yaw_of_quat(robot_qpos[3:7])) - float(yaw_of_quat(first.root_quat_wxyz[0]))
             self._anchor = (command_index, np.asarray(robot_qpos[:2], np.float64).copy(), shift)
         _, origin_xy, shift = self._anchor
         now = self.ref.frame(np.array([clip]), np.array([min(local_time_s, self.durations[command_index])]))
@@ -66,7 +66,7 @@ class CommandGhost:
             return (p - start) @ rot.T + offset
 
         pos = place(now.root_pos_w[0])
-        quat = quat_mul(yaw_quat(shift), now.root_quat_w[0])
+        quat = quat_mul(yaw_quat(shift), now.root_quat_wxyz[0])
         qpos = np.concatenate([pos, quat / np.linalg.norm(quat), now.joint_pos[0]])
         return qpos, place(now.keypoint_pos_w[0])
 

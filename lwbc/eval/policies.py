@@ -110,8 +110,8 @@ def reference_state(task: TrackingTask) -> tuple[np.ndarray, np.ndarray]:
     from lwbc.math import quat_to_rotmat
 
     f = task.ref.frame(task.clip, task.time_s)
-    qpos = np.concatenate([f.root_pos_w + task.ref_offset_w, f.root_quat_w, f.joint_pos], axis=1)
-    ang_b = np.einsum("nji,nj->ni", quat_to_rotmat(f.root_quat_w), f.root_ang_vel_w)  # free joint: body frame
+    qpos = np.concatenate([f.root_pos_w + task.ref_offset_w, f.root_quat_wxyz, f.joint_pos], axis=1)
+    ang_b = np.einsum("nji,nj->ni", quat_to_rotmat(f.root_quat_wxyz), f.root_ang_vel_w)  # free joint: body frame
     return qpos, np.concatenate([f.root_lin_vel_w, ang_b, f.joint_vel], axis=1)
 
 

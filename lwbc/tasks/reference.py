@@ -34,7 +34,7 @@ class ReferenceFrame:
     """Reference quantities of N worlds at one instant."""
 
     root_pos_w: np.ndarray       # (N, 3)
-    root_quat_w: np.ndarray      # (N, 4)
+    root_quat_wxyz: np.ndarray   # (N, 4) w, x, y, z
     root_lin_vel_w: np.ndarray   # (N, 3)
     root_ang_vel_w: np.ndarray   # (N, 3)
     joint_pos: np.ndarray        # (N, J)
@@ -96,7 +96,7 @@ class ReferenceMotions:
         self.start = np.concatenate([[0], np.cumsum(self.num_frames)[:-1]]).astype(np.int64)
         self.duration_s = (self.num_frames - 1) / self.fps
         self.root_pos_w = np.concatenate([c.root_pos_w for c in clips])
-        self.root_quat_w = np.concatenate([c.root_quat_wxyz for c in clips])
+        self.root_quat_wxyz = np.concatenate([c.root_quat_wxyz for c in clips])
         self.joint_pos = np.concatenate([c.joint_pos for c in clips])
         self.joint_vel = np.concatenate([c.joint_vel for c in clips])
         self.keypoint_pos_w = np.concatenate([c.keypoint_pos_w for c in clips])
@@ -133,12 +133,12 @@ class ReferenceMotions:
             wx = w.reshape(w.shape + (1,) * (x.ndim - 2))
             return x[a] * (1.0 - wx) + x[b] * wx
 
-        qa, qb = self.root_quat_w[a], self.root_quat_w[b]
+        qa, qb = self.root_quat_wxyz[a], self.root_quat_wxyz[b]
         qb = np.where(np.sum(qa * qb, axis=1, keepdims=True) < 0, -qb, qb)
         quat = qa * (1.0 - w) + qb * w
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         return ReferenceFrame(
-            root_pos_w=lerp(self.root_pos_w), root_quat_w=quat,
+            root_pos_w=lerp(self.root_pos_w), root_quat_wxyz=quat,
             root_lin_vel_w=lerp(self.root_lin_vel_w), root_ang_vel_w=lerp(self.root_ang_vel_w),
             joint_pos=lerp(self.joint_pos), joint_vel=lerp(self.joint_vel),
             keypoint_pos_w=lerp(self.keypoint_pos_w),

@@ -64,7 +64,7 @@ class StepInputs:
     @cached_property
     def ref_rot_wb(self) -> np.ndarray:
         """(N, 3, 3) reference pelvis orientation."""
-        return quat_to_rotmat(self.ref.root_quat_w)
+        return quat_to_rotmat(self.ref.root_quat_wxyz)
 
     @cached_property
     def ref_projected_gravity_b(self) -> np.ndarray:

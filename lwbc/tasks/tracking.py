@@ -164,8 +164,8 @@ class TrackingTask:
                 t = np.asarray(time_s, dtype=np.float64)
         f = self.ref.frame(c, t)
         self.ref_offset_w[ids] = 0.0
-        qpos = np.concatenate([f.root_pos_w, f.root_quat_w, f.joint_pos], axis=1)
-        rot = quat_to_rotmat(f.root_quat_w)
+        qpos = np.concatenate([f.root_pos_w, f.root_quat_wxyz, f.joint_pos], axis=1)
+        rot = quat_to_rotmat(f.root_quat_wxyz)
         ang_b = np.einsum("nji,nj->ni", rot, f.root_ang_vel_w)
         qvel = np.concatenate([f.root_lin_vel_w, ang_b, f.joint_vel], axis=1)
         self.sim.reset(ids, qpos=qpos, qvel=qvel)
@@ -193,7 +193,7 @@ class TrackingTask:
         if self.cfg.observation == "tracker":
             nxt = self.ref.frame(self.clip, self.time_s + self.dt_s)
             anchor_b = np.einsum("nji,nj->ni", rot, nxt.root_pos_w + self.ref_offset_w - sim.base_pos_w)
-            rel_rot = np.einsum("nji,njk->nik", rot, quat_to_rotmat(nxt.root_quat_w))
+            rel_rot = np.einsum("nji,njk->nik", rot, quat_to_rotmat(nxt.root_quat_wxyz))
             rot6d = rel_rot[:, :, :2].transpose(0, 2, 1).reshape(self.num_envs, 6)  # column x, then column y
             parts += [nxt.joint_pos - self.home, nxt.joint_vel, anchor_b, rot6d]
         return np.concatenate(parts, axis=1)
