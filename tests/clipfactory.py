@@ -24,14 +24,14 @@ def make_clip(name: str, difficulty: str, seconds: float, arm_wave_rad: float, s
     qpos[:, 0] += walk_m_per_s * t
     qpos[:, 1] += sway_m * np.sin(2 * np.pi * 0.5 * t)
     qpos[:, 7 + 13] += arm_wave_rad * np.sin(2 * np.pi * 0.5 * t)  # left shoulder pitch
-    kp = np.zeros((len(t), len(KEYPOINT_NAMES), 3))
+    keypoint_pos = np.zeros((len(t), len(KEYPOINT_NAMES), 3))
     for i, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        kp[i] = [data.site(f"kp_{n}").xpos for n in KEYPOINT_NAMES]
+        keypoint_pos[i] = [data.site(f"kp_{n}").xpos for n in KEYPOINT_NAMES]
     root, joint = qpos[:, :3].copy(), qpos[:, 7:].copy()
     return MotionClip(name=name, captions=(name.replace("_", " "),), difficulty=difficulty, fps=fps,
                       root_pos_w=root, root_quat_wxyz=qpos[:, 3:7].copy(),
                       root_lin_vel_w=np.gradient(root, 1 / fps, axis=0), root_ang_vel_w=np.zeros_like(root),
-                      joint_pos=joint, joint_vel=np.gradient(joint, 1 / fps, axis=0), keypoint_pos_w=kp,
-                      keypoint_pos_b=kp - root[:, None, :])
+                      joint_pos=joint, joint_vel=np.gradient(joint, 1 / fps, axis=0), keypoint_pos_w=keypoint_pos,
+                      keypoint_pos_b=keypoint_pos - root[:, None, :])

@@ -137,10 +137,10 @@ def view_rollout(path: str, host: str = "127.0.0.1", port: int = 8080, serve_s: 
     model = build_replay_model(rollout)
     steps, dt = len(rollout.time_s), rollout.dt_s
     base_xy_speed = np.r_[0.0, np.linalg.norm(np.diff(rollout.qpos[:, :2], axis=0), axis=1) / dt]
-    kp_err = None
+    keypoint_err = None
     if rollout.reference_keypoint_pos_w is not None:
         own = robot_keypoints(model, rollout.qpos)
-        kp_err = np.linalg.norm(own - rollout.reference_keypoint_pos_w, axis=-1).mean(axis=1)
+        keypoint_err = np.linalg.norm(own - rollout.reference_keypoint_pos_w, axis=-1).mean(axis=1)
     server = _server(host, port, f"lwbc view {Path(path).name}")
     robot = RobotNodes(server, model, "robot", ROBOT_RGB)
     ghost = (RobotNodes(server, model, "reference", tuple(int(255 * c) for c in GHOST_RGBA[:3]), GHOST_RGBA[3])
@@ -171,8 +171,8 @@ def view_rollout(path: str, host: str = "127.0.0.1", port: int = 8080, serve_s: 
         command_md.content = f"**command {ci + 1}**: {cmd.get('text') or '(none)'}"
         values = {"t": f"{rollout.time_s[k]:.2f} s", "base height": f"{rollout.qpos[k, 2]:.3f} m",
                   "pelvis speed": f"{base_xy_speed[k]:.2f} m/s", "fallen": str(bool(rollout.fallen[k]))}
-        if kp_err is not None:
-            values["keypoint error"] = f"{1000 * kp_err[k]:.0f} mm"
+        if keypoint_err is not None:
+            values["keypoint error"] = f"{1000 * keypoint_err[k]:.0f} mm"
         metrics_md.content = _metrics_md(values)
 
     slider.on_update(lambda _: show(min(steps - 1, int(round(slider.value / dt)))))

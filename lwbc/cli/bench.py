@@ -72,11 +72,11 @@ def run_bench_retarget(as_json: bool = False, include_cmu: bool = True) -> int:
         return 0
     for source, agg in summary["sources"].items():
         print(f"{source:8s} {agg['num_clips']:3d} clips {agg['num_frames']:6d} frames "
-              f"{agg['frames_per_s']:7.0f} frames/s  mean kp err {agg['mean_keypoint_err_m'] * 100:.2f} cm  "
+              f"{agg['frames_per_s']:7.0f} frames/s  mean keypoint err {agg['mean_keypoint_err_m'] * 100:.2f} cm  "
               f"max {agg['max_keypoint_err_m'] * 100:.1f} cm  slide {agg['mean_foot_slide_m_per_s']:.3f} m/s  "
               f"limit violations {agg['joint_limit_violations']}")
     print(f"total    {summary['num_clips']:3d} clips {summary['num_frames']:6d} frames "
-          f"{summary['frames_per_s']:7.0f} frames/s  mean kp err {summary['mean_keypoint_err_m'] * 100:.2f} cm")
+          f"{summary['frames_per_s']:7.0f} frames/s  mean keypoint err {summary['mean_keypoint_err_m'] * 100:.2f} cm")
     print(f"CMU clips: {'included from ' + summary['cmu_dir'] if summary['cmu_included'] else 'not included'}"
           + ("" if summary["cmu_included"] or not include_cmu else f" (set {CMU_ENV} to a folder with manifest.json)"))
     for f in summary["failures"]:

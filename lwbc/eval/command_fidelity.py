@@ -44,8 +44,8 @@ CHECK_PREFIX = "fidelity_"
 def keypoint_signature(pelvis_pos_w: np.ndarray, pelvis_quat_wxyz: np.ndarray, keypoint_pos_w: np.ndarray,
                        dt_s: float, fallen: np.ndarray | None = None) -> Signature:
     """Signature of a span from the pelvis (T, 3), its orientation (T, 4) and the 7 tracked keypoints (T, 7, 3)."""
-    kp = np.asarray(keypoint_pos_w, np.float64)
-    return compute_signature(pelvis_pos_w, pelvis_quat_wxyz, kp[:, HANDS], kp[:, FEET], dt_s, fallen)
+    keypoint = np.asarray(keypoint_pos_w, np.float64)
+    return compute_signature(pelvis_pos_w, pelvis_quat_wxyz, keypoint[:, HANDS], keypoint[:, FEET], dt_s, fallen)
 
 
 def clip_signature(clip, frames: int, dt_s: float) -> Signature:

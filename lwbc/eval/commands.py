@@ -86,9 +86,10 @@ def _loader(clip) -> str:
 
 def _span_quality(trace, world: int, steps: int) -> float:
     """Pelvis-relative motion quality of the first ``steps`` steps of one world."""
-    kp = trace.keypoint_pos_w[world, :steps] - trace.base_pos_w[world, :steps, None, :]
-    kp_ref = trace.ref_keypoint_pos_w[world, :steps] - trace.ref_root_pos_w[world, :steps, None, :]
-    return compute_motion_quality(kp, kp_ref, trace.joint_pos[world, :steps], trace.ref_joint_pos[world, :steps])
+    keypoint = trace.keypoint_pos_w[world, :steps] - trace.base_pos_w[world, :steps, None, :]
+    keypoint_ref = trace.ref_keypoint_pos_w[world, :steps] - trace.ref_root_pos_w[world, :steps, None, :]
+    return compute_motion_quality(keypoint, keypoint_ref, trace.joint_pos[world, :steps],
+                                  trace.ref_joint_pos[world, :steps])
 
 
 def run_commands(cfg: CommandsCfg, clips: list, policy: EvalPolicy, seed: int, randomization: RandomizationCfg,

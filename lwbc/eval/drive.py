@@ -116,24 +116,24 @@ def rollout(task: TrackingTask, controller: Controller, steps: int) -> Trace:
     ``after_step`` hook runs: a controller is not an evaluation policy (the test policies that need
     one act from :meth:`~lwbc.eval.policies.EvalPolicy.targets` as well)."""
     n, sim = task.num_envs, task.sim
-    kp, q = np.zeros((n, steps, 7, 3)), np.zeros((n, steps, task.num_actions))
+    keypoint, q = np.zeros((n, steps, 7, 3)), np.zeros((n, steps, task.num_actions))
     base, quat = np.zeros((n, steps, 3)), np.zeros((n, steps, 4))
     targets, fallen = np.zeros((n, steps, task.num_actions)), np.zeros((n, steps), bool)
-    kp_ref, q_ref, root_ref = np.zeros_like(kp), np.zeros_like(q), np.zeros_like(base)
+    keypoint_ref, q_ref, root_ref = np.zeros_like(keypoint), np.zeros_like(q), np.zeros_like(base)
     latents: list[np.ndarray] = []
     down = np.zeros(n, bool)
     for step in control_steps(TaskStepper(task), lambda t: controller(t, task), steps):
         t = step.t
         ref = task.ref.frame(task.clip, task.time_s)
-        kp[:, t], q[:, t] = sim.keypoint_pos_w, sim.joint_pos
+        keypoint[:, t], q[:, t] = sim.keypoint_pos_w, sim.joint_pos
         base[:, t], quat[:, t], targets[:, t] = sim.sensor_base_pos_w, sim.base_quat_w, sim.last_targets
-        kp_ref[:, t], q_ref[:, t], root_ref[:, t] = ref.keypoint_pos_w, ref.joint_pos, ref.root_pos_w
+        keypoint_ref[:, t], q_ref[:, t], root_ref[:, t] = ref.keypoint_pos_w, ref.joint_pos, ref.root_pos_w
         down |= is_fallen(sim.base_pos_w, sim.base_quat_w) | step.sim_failed
         fallen[:, t] = down
         if step.latent is not None:
             latents.append(np.asarray(step.latent, np.float64).copy())
     latent_arr = np.stack(latents, axis=1) if len(latents) == steps and steps else None
-    return Trace(task.dt_s, kp, q, base, quat, targets, latent_arr, fallen, kp_ref, q_ref, root_ref)
+    return Trace(task.dt_s, keypoint, q, base, quat, targets, latent_arr, fallen, keypoint_ref, q_ref, root_ref)
 
 
 def policy_controller(policy: EvalPolicy, task: TrackingTask, commands: list[str]) -> Controller:

@@ -43,12 +43,12 @@ class Failure:
 class EpisodeBuffer:
     """Per-world trajectories of a batch (world axis first, then control steps) and the rule's verdicts."""
 
-    KEYS = ("kp", "kp_ref", "q", "q_ref", "root", "root_ref", "quat", "quat_ref", "foot_vel", "foot_force")
+    KEYS = ("keypoint", "keypoint_ref", "q", "q_ref", "root", "root_ref", "quat", "quat_ref", "foot_vel", "foot_force")
 
     def __init__(self, num_worlds: int, horizon: int, num_keypoints: int, num_joints: int, num_feet: int,
                  with_reference: bool) -> None:
         n, h = num_worlds, horizon
-        shapes = {"kp": (num_keypoints, 3), "kp_ref": (num_keypoints, 3), "q": (num_joints,),
+        shapes = {"keypoint": (num_keypoints, 3), "keypoint_ref": (num_keypoints, 3), "q": (num_joints,),
                   "q_ref": (num_joints,), "root": (3,), "root_ref": (3,), "quat": (4,), "quat_ref": (4,),
                   "foot_vel": (num_feet, 3), "foot_force": (num_feet,)}
         self.arrays = {key: np.zeros((n, h, *shape)) for key, shape in shapes.items()}
@@ -60,14 +60,14 @@ class EpisodeBuffer:
         sim = task.sim
         ref = task.ref.frame(task.clip, task.time_s)
         offset = task.ref_offset_w
-        values = {"kp": sim.keypoint_pos_w, "kp_ref": ref.keypoint_pos_w + offset[:, None, :],
+        values = {"keypoint": sim.keypoint_pos_w, "keypoint_ref": ref.keypoint_pos_w + offset[:, None, :],
                   "q": sim.joint_pos, "q_ref": ref.joint_pos, "root": sim.sensor_base_pos_w,
                   "root_ref": ref.root_pos_w + offset, "quat": sim.base_quat_w, "quat_ref": ref.root_quat_wxyz,
                   "foot_vel": sim.foot_lin_vel_w, "foot_force": sim.foot_contact_force}
         for key, value in values.items():
             self.arrays[key][:, t] = value
         return metrics.judge_step(metrics.is_fallen(sim.base_pos_w, sim.base_quat_w),
-                                  metrics.mean_keypoint_distance_m(values["kp"], values["kp_ref"]),
+                                  metrics.mean_keypoint_distance_m(values["keypoint"], values["keypoint_ref"]),
                                   metrics.yaw_error_deg(values["quat"], values["quat_ref"]), sim_failed,
                                   self.with_reference)
 
@@ -79,23 +79,25 @@ class EpisodeBuffer:
 def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: bool, steps: int,
                     dt_s: float, push_count: int = 0) -> dict[str, float]:
     """The suite's metrics of one recorded episode (arrays with a leading time axis, keys of :class:`EpisodeBuffer`)."""
-    kp, kp_ref, root, root_ref = rec["kp"], rec["kp_ref"], rec["root"], rec["root_ref"]
+    keypoint, keypoint_ref, root, root_ref = rec["keypoint"], rec["keypoint_ref"], rec["root"], rec["root_ref"]
     robot_contacts = metrics.compute_robot_contacts(rec["foot_force"])
 
     def ref_contacts() -> np.ndarray:
-        return metrics.compute_reference_contacts(kp_ref[:, list(metrics.FOOT_KEYPOINTS)], dt_s)
+        return metrics.compute_reference_contacts(keypoint_ref[:, list(metrics.FOOT_KEYPOINTS)], dt_s)
 
     funcs: dict[str, Callable[[], float]] = {
         "success": lambda: metrics.compute_success(failed),
         "stability": lambda: metrics.compute_stability(failed, steps),
-        "motion_quality": lambda: metrics.compute_motion_quality(kp, kp_ref, rec["q"], rec["q_ref"]),
-        "keypoint_error_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref),
-        "keypoint_error_max_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref, reduce="max"),
-        "root_keypoint_error_mm": lambda: metrics.compute_root_relative_keypoint_error_mm(kp, kp_ref, root, root_ref),
-        "local_keypoint_error_mm": lambda: metrics.compute_local_keypoint_error_mm(kp, kp_ref, root, root_ref,
-                                                                                   rec["quat"], rec["quat_ref"]),
-        "hand_error_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref, metrics.HAND_KEYPOINTS),
-        "foot_error_mm": lambda: metrics.compute_keypoint_error_mm(kp, kp_ref, metrics.FOOT_KEYPOINTS),
+        "motion_quality": lambda: metrics.compute_motion_quality(keypoint, keypoint_ref, rec["q"], rec["q_ref"]),
+        "keypoint_error_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref),
+        "keypoint_error_max_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref, reduce="max"),
+        "root_keypoint_error_mm": lambda: metrics.compute_root_relative_keypoint_error_mm(keypoint, keypoint_ref,
+                                                                                          root, root_ref),
+        "local_keypoint_error_mm": lambda: metrics.compute_local_keypoint_error_mm(keypoint, keypoint_ref, root,
+                                                                                   root_ref, rec["quat"],
+                                                                                   rec["quat_ref"]),
+        "hand_error_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref, metrics.HAND_KEYPOINTS),
+        "foot_error_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref, metrics.FOOT_KEYPOINTS),
         "root_pos_error_m": lambda: metrics.compute_root_position_error_m(root, root_ref),
         "root_pos_error_max_m": lambda: metrics.compute_root_position_error_m(root, root_ref, reduce="max"),
         "root_yaw_error_deg": lambda: metrics.compute_root_yaw_error_deg(rec["quat"], rec["quat_ref"]),
@@ -105,9 +107,9 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
         "travel_ratio": lambda: metrics.compute_travel_ratio(root, root_ref),
         "final_yaw_error_deg": lambda: metrics.compute_final_yaw_error_deg(rec["quat"], rec["quat_ref"]),
         "joint_error_rad": lambda: metrics.compute_joint_error_rad(rec["q"], rec["q_ref"]),
-        "velocity_error_m_per_s": lambda: metrics.compute_velocity_error(kp, kp_ref, dt_s),
-        "acceleration_error_m_per_s2": lambda: metrics.compute_acceleration_error(kp, kp_ref, dt_s),
-        "jerk_m_per_s3": lambda: metrics.compute_jerk(kp, dt_s),
+        "velocity_error_m_per_s": lambda: metrics.compute_velocity_error(keypoint, keypoint_ref, dt_s),
+        "acceleration_error_m_per_s2": lambda: metrics.compute_acceleration_error(keypoint, keypoint_ref, dt_s),
+        "jerk_m_per_s3": lambda: metrics.compute_jerk(keypoint, dt_s),
         "foot_sliding_m_per_s": lambda: metrics.compute_foot_sliding(rec["foot_vel"], rec["foot_force"]),
         "single_support_share": lambda: metrics.compute_single_support_share(robot_contacts),
         "ref_single_support_share": lambda: metrics.compute_single_support_share(ref_contacts()),

@@ -156,9 +156,9 @@ def retrieve(descriptor: np.ndarray, library: np.ndarray) -> int:
 
 def root_relative_quality(trace: Trace, world: int) -> float:
     """Motion quality of one world against its start clip, with pelvis-relative keypoints."""
-    kp = trace.keypoint_pos_w[world] - trace.base_pos_w[world][:, None, :]
-    kp_ref = trace.ref_keypoint_pos_w[world] - trace.ref_root_pos_w[world][:, None, :]
-    return compute_motion_quality(kp, kp_ref, trace.joint_pos[world], trace.ref_joint_pos[world])
+    keypoint = trace.keypoint_pos_w[world] - trace.base_pos_w[world][:, None, :]
+    keypoint_ref = trace.ref_keypoint_pos_w[world] - trace.ref_root_pos_w[world][:, None, :]
+    return compute_motion_quality(keypoint, keypoint_ref, trace.joint_pos[world], trace.ref_joint_pos[world])
 
 
 def episode_ids(cfg: GeneralizationCfg, commands: tuple[tuple[str, ...], ...] | None = None) -> list[str]:

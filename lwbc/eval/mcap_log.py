@@ -364,7 +364,7 @@ class RolloutWriter:
             self._last_flush_s = time_s
 
     def _log_foxglove(self, time_s: float, ns: int, qpos: np.ndarray, qvel: np.ndarray, targets: np.ndarray,
-                      cmd: Mapping[str, Any], torques_nm: np.ndarray | None, ref_kp: np.ndarray | None,
+                      cmd: Mapping[str, Any], torques_nm: np.ndarray | None, ref_keypoint_pos_w: np.ndarray | None,
                       ref_qpos: np.ndarray | None, fallen: bool, sim_failed: bool) -> None:
         """The Foxglove channels of one step: joints, targets, log lines and the reference ghost."""
         names = self.joint_names
@@ -381,9 +381,9 @@ class RolloutWriter:
         self._was_fallen = bool(fallen)
         if sim_failed:
             self.log_event(time_s, "simulator failure: the world was reset", "ERROR")
-        if ref_kp is not None:
+        if ref_keypoint_pos_w is not None:
             self._write_proto("/reference/markers", ns, fx.keypoint_scene(
-                np.asarray(ref_kp, np.float64).reshape(-1, 3), time_s, "reference_keypoints", WORLD_FRAME))
+                np.asarray(ref_keypoint_pos_w, np.float64).reshape(-1, 3), time_s, "reference_keypoints", WORLD_FRAME))
         if ref_qpos is not None:
             ref = np.asarray(ref_qpos, np.float64)
             if not self._ghost_written:

@@ -158,13 +158,14 @@ def compute_stability(terminated: bool, steps: int, required_steps: int = STABIL
 def compute_motion_quality(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
                            joint_pos: np.ndarray, ref_joint_pos: np.ndarray) -> float:
     """The paper's motion quality in (0, 1] (see the module doc)."""
-    kp, kp_ref = _check_pair("motion quality keypoints", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    keypoint, keypoint_ref = _check_pair("motion quality keypoints", keypoint_pos_w, ref_keypoint_pos_w, 3)
     q, q_ref = _check_pair("motion quality joints", joint_pos, ref_joint_pos, 2)
-    if len(kp) != len(q):
-        raise LwbcError(f"motion quality: {len(kp)} keypoint frames but {len(q)} joint frames")
-    kp_term = float(np.mean(np.exp(-np.sum((kp - kp_ref) ** 2, axis=(1, 2)) / PAPER_KEYPOINT_SIGMA_SQ)))
+    if len(keypoint) != len(q):
+        raise LwbcError(f"motion quality: {len(keypoint)} keypoint frames but {len(q)} joint frames")
+    squared = np.sum((keypoint - keypoint_ref) ** 2, axis=(1, 2))
+    keypoint_term = float(np.mean(np.exp(-squared / PAPER_KEYPOINT_SIGMA_SQ)))
     joint_term = float(np.mean(np.exp(-np.sum((q - q_ref) ** 2, axis=1) / PAPER_JOINT_SIGMA_SQ)))
-    return QUALITY_KEYPOINT_WEIGHT * kp_term + (1.0 - QUALITY_KEYPOINT_WEIGHT) * joint_term
+    return QUALITY_KEYPOINT_WEIGHT * keypoint_term + (1.0 - QUALITY_KEYPOINT_WEIGHT) * joint_term
 
 
 def compute_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
@@ -173,24 +174,24 @@ def compute_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np
 
     ``keypoints`` picks a subset (e.g. :data:`HAND_KEYPOINTS`); None uses all of them.
     """
-    kp, kp_ref = _check_pair("keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    keypoint, keypoint_ref = _check_pair("keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
     if keypoints is not None:
-        kp, kp_ref = kp[:, list(keypoints)], kp_ref[:, list(keypoints)]
-    return 1000.0 * _reduce(mean_keypoint_distance_m(kp, kp_ref), reduce)
+        keypoint, keypoint_ref = keypoint[:, list(keypoints)], keypoint_ref[:, list(keypoints)]
+    return 1000.0 * _reduce(mean_keypoint_distance_m(keypoint, keypoint_ref), reduce)
 
 
 def compute_root_relative_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
                                             root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray) -> float:
     """Mean keypoint distance after subtracting each trajectory's own root position (mm)."""
     root, root_ref = _check_pair("root-relative keypoint error roots", root_pos_w, ref_root_pos_w, 2)
-    kp, kp_ref = _check_pair("root-relative keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
-    return compute_keypoint_error_mm(kp - root[:, None, :], kp_ref - root_ref[:, None, :])
+    keypoint, keypoint_ref = _check_pair("root-relative keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    return compute_keypoint_error_mm(keypoint - root[:, None, :], keypoint_ref - root_ref[:, None, :])
 
 
-def _heading_frame(kp: np.ndarray, root: np.ndarray, quat: np.ndarray) -> np.ndarray:
+def _heading_frame(keypoint: np.ndarray, root: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """Keypoints relative to the pelvis, turned by minus the pelvis heading (x forward, y left)."""
     yaw = yaw_of_quat(quat)[:, None]
-    rel = kp - root[:, None, :]
+    rel = keypoint - root[:, None, :]
     c, s = np.cos(yaw), np.sin(yaw)
     return np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], axis=-1)
 
@@ -199,10 +200,11 @@ def compute_local_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos
                                     root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray,
                                     root_quat_wxyz: np.ndarray, ref_root_quat_wxyz: np.ndarray) -> float:
     """Mean keypoint distance in each side's own heading frame at its own pelvis (pose only, mm)."""
-    kp, kp_ref = _check_pair("local keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    keypoint, keypoint_ref = _check_pair("local keypoint error", keypoint_pos_w, ref_keypoint_pos_w, 3)
     root, root_ref = _check_pair("local keypoint error roots", root_pos_w, ref_root_pos_w, 2)
     quat, quat_ref = _check_pair("local keypoint error orientations", root_quat_wxyz, ref_root_quat_wxyz, 2)
-    return compute_keypoint_error_mm(_heading_frame(kp, root, quat), _heading_frame(kp_ref, root_ref, quat_ref))
+    return compute_keypoint_error_mm(_heading_frame(keypoint, root, quat),
+                                     _heading_frame(keypoint_ref, root_ref, quat_ref))
 
 
 def compute_root_position_error_m(root_pos_w: np.ndarray, ref_root_pos_w: np.ndarray, reduce: str = "mean") -> float:
@@ -258,28 +260,28 @@ def compute_joint_error_rad(joint_pos: np.ndarray, ref_joint_pos: np.ndarray) ->
 
 def compute_velocity_error(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray, dt_s: float) -> float:
     """Mean keypoint velocity error (m/s); 0 for a single-frame episode."""
-    kp, kp_ref = _check_pair("velocity error", keypoint_pos_w, ref_keypoint_pos_w, 3)
-    if len(kp) < 2:
+    keypoint, keypoint_ref = _check_pair("velocity error", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    if len(keypoint) < 2:
         return 0.0
-    return float(np.mean(np.linalg.norm(_diff(kp, 1, dt_s) - _diff(kp_ref, 1, dt_s), axis=-1)))
+    return float(np.mean(np.linalg.norm(_diff(keypoint, 1, dt_s) - _diff(keypoint_ref, 1, dt_s), axis=-1)))
 
 
 def compute_acceleration_error(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray, dt_s: float) -> float:
     """Mean keypoint acceleration error (m/s^2); 0 for episodes shorter than 3 frames."""
-    kp, kp_ref = _check_pair("acceleration error", keypoint_pos_w, ref_keypoint_pos_w, 3)
-    if len(kp) < 3:
+    keypoint, keypoint_ref = _check_pair("acceleration error", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    if len(keypoint) < 3:
         return 0.0
-    return float(np.mean(np.linalg.norm(_diff(kp, 2, dt_s) - _diff(kp_ref, 2, dt_s), axis=-1)))
+    return float(np.mean(np.linalg.norm(_diff(keypoint, 2, dt_s) - _diff(keypoint_ref, 2, dt_s), axis=-1)))
 
 
 def compute_jerk(keypoint_pos_w: np.ndarray, dt_s: float) -> float:
     """Mean norm of the keypoints' third time derivative (m/s^3); 0 below 4 frames."""
-    kp = np.asarray(keypoint_pos_w, np.float64)
-    if kp.ndim != 3:
-        raise LwbcError(f"jerk: keypoints must be (T, K, 3), got {kp.shape}")
-    if len(kp) < 4:
+    keypoint = np.asarray(keypoint_pos_w, np.float64)
+    if keypoint.ndim != 3:
+        raise LwbcError(f"jerk: keypoints must be (T, K, 3), got {keypoint.shape}")
+    if len(keypoint) < 4:
         return 0.0
-    return float(np.mean(np.linalg.norm(_diff(kp, 3, dt_s), axis=-1)))
+    return float(np.mean(np.linalg.norm(_diff(keypoint, 3, dt_s), axis=-1)))
 
 
 # -- foot behaviour --------------------------------------------------------------------------------

@@ -155,14 +155,14 @@ class EpisodeRecorder:
         robot's qpos and qvel and the reference keypoints (world frame) and robot state of that instant."""
         task = self.task
         qpos, qvel = task.sim.qpos.copy(), task.sim.qvel.copy()
-        ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
-        self._before = (qpos, qvel, ref_kp_w, reference_state(task)[0])
+        ref_keypoint_pos_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
+        self._before = (qpos, qvel, ref_keypoint_pos_w, reference_state(task)[0])
 
     def after_step(self, step: ControlStep, active: np.ndarray) -> None:
         """Log an applied step of the ``active`` worlds (:meth:`log`) with the state read before it."""
         sim = self.task.sim
-        qpos, qvel, ref_kp_w, ref_qpos = self._before
-        self.log(step.t, active, qpos, qvel, sim.last_targets, step.latent, ref_kp_w, step.sim_failed,
+        qpos, qvel, ref_keypoint_pos_w, ref_qpos = self._before
+        self.log(step.t, active, qpos, qvel, sim.last_targets, step.latent, ref_keypoint_pos_w, step.sim_failed,
                  sim.actuator_torque, ref_qpos)
 
     def finish(self, world: int, summary: dict[str, object]) -> None:

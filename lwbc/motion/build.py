@@ -106,14 +106,14 @@ def clip_from_result(motion: HumanMotion, result: RetargetResult) -> MotionClip:
     qpos, dt_s = result.qpos, 1.0 / result.fps
     root_pos, quat = qpos[:, :3], qpos[:, 3:7]
     rot_wb = Rotation.from_quat(quat, scalar_first=True).as_matrix()
-    kp_w = result.keypoint_pos_w
-    kp_b = np.einsum("tji,tkj->tki", rot_wb, kp_w - root_pos[:, None, :])
+    keypoint_pos_w = result.keypoint_pos_w
+    keypoint_pos_b = np.einsum("tji,tkj->tki", rot_wb, keypoint_pos_w - root_pos[:, None, :])
     source = {**motion.source, "source_fps": motion.fps, "source_frames": motion.num_frames}
     return MotionClip(
         name=motion.name, captions=tuple(motion.captions), difficulty=motion.difficulty, fps=result.fps,
         root_pos_w=root_pos, root_quat_wxyz=quat, root_lin_vel_w=np.gradient(root_pos, dt_s, axis=0),
         root_ang_vel_w=angular_velocity_w(quat, result.fps), joint_pos=qpos[:, 7:],
-        joint_vel=np.gradient(qpos[:, 7:], dt_s, axis=0), keypoint_pos_w=kp_w, keypoint_pos_b=kp_b,
+        joint_vel=np.gradient(qpos[:, 7:], dt_s, axis=0), keypoint_pos_w=keypoint_pos_w, keypoint_pos_b=keypoint_pos_b,
         source=source, stats=result.stats,
     )
 
@@ -254,9 +254,9 @@ def library_table(library: MotionLibrary, caption_chars: int = 60) -> str:
 
     rows = [{"clip": c.name, "frames": c.num_frames, "duration_s": round(c.duration_s, 2),
              "difficulty": c.difficulty,
-             "mean_kp_err_cm": round(100.0 * c.stats.get("mean_keypoint_err_m", float("nan")), 2),
+             "mean_keypoint_err_cm": round(100.0 * c.stats.get("mean_keypoint_err_m", float("nan")), 2),
              "verdict": verdict(c), "captions": " | ".join(c.captions)[:caption_chars]} for c in library.clips]
-    return pd.DataFrame(rows, columns=["clip", "frames", "duration_s", "difficulty", "mean_kp_err_cm", "verdict",
+    return pd.DataFrame(rows, columns=["clip", "frames", "duration_s", "difficulty", "mean_keypoint_err_cm", "verdict",
                                        "captions"]).to_string(index=False)
 
 

@@ -231,9 +231,10 @@ def condition_targets(targets, joints_w: np.ndarray, robot, fps: float, cfg: Cap
         human_ankle, human_toe = joints_w[:, JOINT_INDEX[f"{s}_ankle"]], joints_w[:, JOINT_INDEX[f"{s}_foot"]]
         rot = capture_foot_frames(human_ankle, human_toe, left, stance_pitch(human_ankle, human_toe),
                                   pos_w[:, knees[i]], ankle, robot.ankle_pitch_range, cfg.ankle_margin_rad)
-        kp = _above_floor(ankle + rot @ sole.keypoint_f, rot, sole)
-        contact, flat = contact_runs(kp, rot, sole, fps, cfg.contact)
-        kp_c, rot_c, pivot = contact_targets(kp, rot, contact, flat, sole, max(1, round(cfg.pivot_ramp_s * fps)))
+        keypoint = _above_floor(ankle + rot @ sole.keypoint_f, rot, sole)
+        contact, flat = contact_runs(keypoint, rot, sole, fps, cfg.contact)
+        keypoint_c, rot_c, pivot = contact_targets(keypoint, rot, contact, flat, sole,
+                                                   max(1, round(cfg.pivot_ramp_s * fps)))
         flat = contact & (pivot == 0)
         # into and out of each contact the correction fades over `blend` frames (no jumps)
         yaw, pitch = _yaw_pitch(rot)
@@ -243,8 +244,8 @@ def condition_targets(targets, joints_w: np.ndarray, robot, fps: float, cfg: Cap
         pitch_b = blend_runs(pitch[:, None], pitch_c[:, None], contact, blend, 1)[:, 0]
         near = binary_dilation(contact, structure=np.ones(2 * blend + 1, dtype=bool)) & ~contact
         rot = np.where(contact[:, None, None], rot_c, np.where(near[:, None, None], yaw_pitch_frames(yaw_b, pitch_b), rot))
-        kp = _above_floor(blend_runs(kp, kp_c, contact, blend, 1), rot, sole)
-        pos_w[:, feet[i]], rot_w[:, foot_ori[i]] = kp, rot
+        keypoint = _above_floor(blend_runs(keypoint, keypoint_c, contact, blend, 1), rot, sole)
+        pos_w[:, feet[i]], rot_w[:, foot_ori[i]] = keypoint, rot
         contacts.append(contact)
         flats.append(flat)
         # weights ramp with the targets, so nothing jolts
@@ -303,10 +304,10 @@ def _yaw_pitch(rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.arctan2(rot[..., 1, 0], rot[..., 0, 0]), np.arcsin(np.clip(-rot[..., 2, 0], -1.0, 1.0))
 
 
-def _above_floor(kp_w: np.ndarray, rot: np.ndarray, sole: SoleGeometry) -> np.ndarray:
+def _above_floor(keypoint_pos_w: np.ndarray, rot: np.ndarray, sole: SoleGeometry) -> np.ndarray:
     """Keypoint targets raised where the foot's lowest sole point would be below the floor."""
-    ankle = kp_w - rot @ sole.keypoint_f
+    ankle = keypoint_pos_w - rot @ sole.keypoint_f
     low = ankle[:, 2] + np.min(np.einsum("tij,kj->tki", rot, sole.points_f)[..., 2], axis=1)
-    out = kp_w.copy()
+    out = keypoint_pos_w.copy()
     out[:, 2] += np.maximum(0.0, -low)
     return out

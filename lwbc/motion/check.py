@@ -265,7 +265,8 @@ class FeasibilityChecker:
             slides.append(slide[planted])
         float_m, slide_m = np.concatenate(floats), np.concatenate(slides)
 
-        kp_speed = np.linalg.norm(np.diff(clip.keypoint_pos_w.astype(np.float64), axis=0), axis=-1).max(axis=1) * fps
+        step_m = np.linalg.norm(np.diff(clip.keypoint_pos_w.astype(np.float64), axis=0), axis=-1)
+        keypoint_speed = step_m.max(axis=1) * fps
         start = max(1, int(round(cfg.start_window_s * fps)))
         agile = is_agile(clip.name, clip.captions)
         report = {
@@ -283,8 +284,8 @@ class FeasibilityChecker:
             "stance_slide_max_m_per_s": float(slide_m.max()) if slide_m.size else 0.0,
             "stance_float_max_mm": float(1000.0 * max(0.0, float_m.max())) if float_m.size else 0.0,
             "planted_share": float(float_m.size / (2 * max(num - 1, 1))),
-            "peak_keypoint_speed_m_per_s": float(kp_speed.max()),
-            "start_keypoint_speed_m_per_s": float(kp_speed[:start].max()),
+            "peak_keypoint_speed_m_per_s": float(keypoint_speed.max()),
+            "start_keypoint_speed_m_per_s": float(keypoint_speed[:start].max()),
         }
         report["failed"] = verdict_failures(report, cfg)
         report["feasible"] = not report["failed"]

@@ -73,7 +73,7 @@ def report_table(reports: list[dict], cfg: CheckCfg) -> str:
         "joint_speed": f"{r['peak_joint_speed_rad_per_s']:.1f}/{joint_speed_limit(r, cfg):g}",
         "near_limit_%": round(100 * r["near_limit_share"], 1), "violations": r["limit_violations"],
         "float_mm": round(r["stance_float_max_mm"], 1), "slide_m_per_s": round(r["stance_slide_max_m_per_s"], 3),
-        "kp_speed_m_per_s": round(r["peak_keypoint_speed_m_per_s"], 2),
+        "keypoint_speed_m_per_s": round(r["peak_keypoint_speed_m_per_s"], 2),
         "verdict": "feasible" if r["feasible"] else "INFEASIBLE"} for r in reports]
     return pd.DataFrame(rows).to_string(index=False)
 

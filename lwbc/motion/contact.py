@@ -110,12 +110,12 @@ class SoleGeometry:
         return float(self.keypoint_f[2] - self.points_f[:, 2].min())
 
 
-def contact_runs(kp_w: np.ndarray, rot: np.ndarray, sole: SoleGeometry, fps: float,
+def contact_runs(keypoint_pos_w: np.ndarray, rot: np.ndarray, sole: SoleGeometry, fps: float,
                  cfg: ContactCfg) -> tuple[np.ndarray, np.ndarray]:
-    """(contact (T,), flat (T,)) of one target foot (keypoint ``kp_w`` (T, 3), orientation ``rot``
+    """(contact (T,), flat (T,)) of one target foot (keypoint ``keypoint_pos_w`` (T, 3), orientation ``rot``
     (T, 3, 3)): its lowest sole point low and slow; flat where also nearly level, or where it
     rests slowly just above the floor for long (see the module notes)."""
-    ankle = kp_w - rot @ sole.keypoint_f
+    ankle = keypoint_pos_w - rot @ sole.keypoint_f
     points = ankle[:, None] + np.einsum("tij,kj->tki", rot, sole.points_f)
     low_idx = np.argmin(points[..., 2], axis=1)
     rows = np.arange(points.shape[0])
@@ -134,14 +134,14 @@ def contact_runs(kp_w: np.ndarray, rot: np.ndarray, sole: SoleGeometry, fps: flo
     return contact | resting, flat
 
 
-def contact_targets(kp_w: np.ndarray, rot: np.ndarray, contact: np.ndarray, flat: np.ndarray,
+def contact_targets(keypoint_pos_w: np.ndarray, rot: np.ndarray, contact: np.ndarray, flat: np.ndarray,
                     sole: SoleGeometry, ramp_frames: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Keypoint (T, 3) and orientation (T, 3, 3) targets of one foot over its contact frames
     (elsewhere: unchanged), and the pivot of each frame (T,): 0 flat or no contact, +1 toe,
     -1 heel (see the module notes). A pivot next to a flat plant starts (ends) level: the human
     foot's pitch where the plant ends (begins) fades in over ``ramp_frames`` frames."""
-    kp_out, rot_out = kp_w.copy(), rot.copy()
-    pivot = np.zeros(kp_w.shape[0], dtype=np.int8)
+    keypoint_out, rot_out = keypoint_pos_w.copy(), rot.copy()
+    pivot = np.zeros(keypoint_pos_w.shape[0], dtype=np.int8)
     yaw, pitch = _yaw_pitch(rot)
     toe, heel = sole.toe_f - sole.keypoint_f, sole.heel_f - sole.keypoint_f
     for a, b in standing_runs(contact, 1):
@@ -150,13 +150,13 @@ def contact_targets(kp_w: np.ndarray, rot: np.ndarray, contact: np.ndarray, flat
         if flat_idx.size:
             fa, fb = int(flat_idx[0]), int(flat_idx[-1]) + 1
             r0 = yaw_pitch_frames(np.array(heading), np.array(0.0))
-            kp0 = np.r_[np.median(kp_w[fa:fb, :2], axis=0), sole.rest_z]
-            kp_out[fa:fb], rot_out[fa:fb] = kp0, r0
-            phases = ((a, fa, -1, kp0 + r0 @ heel, fa - 1), (fb, b, 1, kp0 + r0 @ toe, fb))
+            keypoint0 = np.r_[np.median(keypoint_pos_w[fa:fb, :2], axis=0), sole.rest_z]
+            keypoint_out[fa:fb], rot_out[fa:fb] = keypoint0, r0
+            phases = ((a, fa, -1, keypoint0 + r0 @ heel, fa - 1), (fb, b, 1, keypoint0 + r0 @ toe, fb))
         else:
             side = 1 if np.median(pitch[a:b]) > 0.0 else -1
             lever = toe if side > 0 else heel
-            ends = kp_w[a:b] + np.einsum("tij,j->ti", rot[a:b], lever)
+            ends = keypoint_pos_w[a:b] + np.einsum("tij,j->ti", rot[a:b], lever)
             anchor = np.r_[np.median(ends[:, :2], axis=0), 0.0]
             phases = ((a, b, side, anchor, None),)
         for start, stop, side, anchor, level in phases:
@@ -173,7 +173,7 @@ def contact_targets(kp_w: np.ndarray, rot: np.ndarray, contact: np.ndarray, flat
             p = np.maximum(p, 0.0) if side > 0 else np.minimum(p, 0.0)
             r = yaw_pitch_frames(np.full(stop - start, heading), p)
             lever = toe if side > 0 else heel
-            kp_out[start:stop] = anchor - np.einsum("tij,j->ti", r, lever)
+            keypoint_out[start:stop] = anchor - np.einsum("tij,j->ti", r, lever)
             rot_out[start:stop] = r
             pivot[start:stop] = side
-    return kp_out, rot_out, pivot
+    return keypoint_out, rot_out, pivot

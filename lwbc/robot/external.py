@@ -133,9 +133,10 @@ def build_external_g1_spec(cfg: G1Cfg) -> mujoco.MjSpec:
     hinge_order = [j.name for j in spec.worldbody.find_all(mujoco.mjtObj.mjOBJ_JOINT) if j.name in order]
     if hinge_order != list(cfg.actuated_joints):
         _reorder(spec, order)
-    for kp in KEYPOINT_NAMES:
-        body, pos = KEYPOINT_SITES[kp]
-        spec.body(body).add_site(name=f"kp_{kp}", pos=list(pos), size=[0.02, 0, 0], group=4, rgba=[0.1, 0.9, 0.1, 0.6])
+    for keypoint in KEYPOINT_NAMES:
+        body, pos = KEYPOINT_SITES[keypoint]
+        spec.body(body).add_site(name=f"kp_{keypoint}", pos=list(pos), size=[0.02, 0, 0], group=4,
+                                 rgba=[0.1, 0.9, 0.1, 0.6])
     spec.body("pelvis").add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=[2.2, -2.2, 0.35],
                                    xyaxes=[0.707, 0.707, 0, -0.074, 0.074, 0.994])
     if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.worldbody.geoms):

@@ -134,9 +134,9 @@ def build_g1_spec(cfg: G1Cfg | None = None) -> mujoco.MjSpec:
     for b in BODIES:
         bodies[b.name] = _add_body(bodies[b.parent], b, cfg, actuated, children[b.name])
 
-    for kp in KEYPOINT_NAMES:
-        body_name, pos = KEYPOINT_SITES[kp]
-        bodies[body_name].add_site(name=f"kp_{kp}", pos=list(pos), size=[0.02, 0, 0], group=4,
+    for keypoint in KEYPOINT_NAMES:
+        body_name, pos = KEYPOINT_SITES[keypoint]
+        bodies[body_name].add_site(name=f"kp_{keypoint}", pos=list(pos), size=[0.02, 0, 0], group=4,
                                    rgba=[0.1, 0.9, 0.1, 0.6])
 
     bodies[ROOT_BODY].add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,

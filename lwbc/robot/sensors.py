@@ -36,7 +36,7 @@ SOLE_SITE_MARGIN_M = 0.02
 """Extra room around the sole capsules so contact points stay inside the touch box when the
 capsules sink into the floor or the foot tilts."""
 
-_KP_PREFIX = "kp_pos_"
+_KEYPOINT_SENSOR_PREFIX = "kp_pos_"
 _FOOT_VEL_PREFIX = "foot_vel_"
 _TOUCH_PREFIX = "foot_touch_"
 
@@ -83,9 +83,9 @@ def add_observation_sensors(spec: mujoco.MjSpec, cfg: G1Cfg) -> None:
             name=sole_site_name(side), type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(centre),
             size=list(half), group=5, rgba=[0.9, 0.6, 0.1, 0.2])
     site = mujoco.mjtObj.mjOBJ_SITE
-    for kp in KEYPOINT_NAMES:
-        spec.add_sensor(name=f"{_KP_PREFIX}{kp}", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
-                        objtype=site, objname=f"kp_{kp}")
+    for keypoint in KEYPOINT_NAMES:
+        spec.add_sensor(name=f"{_KEYPOINT_SENSOR_PREFIX}{keypoint}", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=site, objname=f"kp_{keypoint}")
     for side in FOOT_SIDES:
         spec.add_sensor(name=f"{_FOOT_VEL_PREFIX}{side}", type=mujoco.mjtSensor.mjSENS_FRAMELINVEL,
                         objtype=site, objname=f"kp_{side}_foot")
@@ -122,7 +122,7 @@ def _group(model: mujoco.MjModel, names: list[str]) -> slice:
 def sensor_index(model: mujoco.MjModel) -> SensorIndex:
     """Locate the observation sensor groups in ``model.sensordata``."""
     return SensorIndex(
-        keypoint_pos_w=_group(model, [f"{_KP_PREFIX}{kp}" for kp in KEYPOINT_NAMES]),
+        keypoint_pos_w=_group(model, [f"{_KEYPOINT_SENSOR_PREFIX}{k}" for k in KEYPOINT_NAMES]),
         foot_lin_vel_w=_group(model, [f"{_FOOT_VEL_PREFIX}{s}" for s in FOOT_SIDES]),
         foot_contact_force=_group(model, [f"{_TOUCH_PREFIX}{s}" for s in FOOT_SIDES]),
     )

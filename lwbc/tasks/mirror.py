@@ -53,14 +53,14 @@ def _joints(names: tuple[str, ...] = JOINT_NAMES_27, signed: bool = True) -> Mir
 
 
 def _block_rules() -> dict[str, Callable[[], MirrorMap]]:
-    kp_perm = name_mirror_perm(KEYPOINT_NAMES)
-    future_items = (np.arange(NUM_FUTURE_FRAMES)[:, None] * len(KEYPOINT_NAMES) + kp_perm[None, :]).reshape(-1)
+    keypoint_perm = name_mirror_perm(KEYPOINT_NAMES)
+    future_items = (np.arange(NUM_FUTURE_FRAMES)[:, None] * len(KEYPOINT_NAMES) + keypoint_perm[None, :]).reshape(-1)
     link_perm = name_mirror_perm(LINK_NAMES_27)
     return {
         "base_lin_vel_b": lambda: _vec3(POLAR_SIGN),
         "base_ang_vel_b": lambda: _vec3(AXIAL_SIGN),
         "projected_gravity_b": lambda: _vec3(POLAR_SIGN),
-        "keypoint_pos_b": lambda: _vec3(POLAR_SIGN, len(KEYPOINT_NAMES), kp_perm),
+        "keypoint_pos_b": lambda: _vec3(POLAR_SIGN, len(KEYPOINT_NAMES), keypoint_perm),
         "joint_pos": _joints,
         "joint_vel": _joints,
         "last_action": _joints,

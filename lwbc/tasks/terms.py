@@ -52,7 +52,7 @@ class StepInputs:
         """Filled in by the task after the termination table ran (the termination reward reads it)."""
 
     @cached_property
-    def ref_kp_w(self) -> np.ndarray:
+    def ref_keypoint_pos_w(self) -> np.ndarray:
         """(N, 7, 3) reference keypoints, shifted by the relative-tracking offset."""
         return self.ref.keypoint_pos_w + self.ref_offset_w[:, None, :]
 
@@ -79,7 +79,7 @@ class StepInputs:
     @cached_property
     def ref_body_rel(self) -> np.ndarray:
         """(N, 7, 3) reference keypoints relative to the reference pelvis, heading-aligned."""
-        return tracker_rewards.heading_frame_positions(self.ref_kp_w, self.ref_root_pos_w, self.ref_rot_wb)
+        return tracker_rewards.heading_frame_positions(self.ref_keypoint_pos_w, self.ref_root_pos_w, self.ref_rot_wb)
 
     @cached_property
     def contact(self) -> np.ndarray:
@@ -89,7 +89,7 @@ class StepInputs:
     @cached_property
     def keypoint_height_err_m(self) -> np.ndarray:
         """(N, 7) absolute height error of each keypoint."""
-        return np.abs(self.sim.keypoint_pos_w[..., 2] - self.ref_kp_w[..., 2])
+        return np.abs(self.sim.keypoint_pos_w[..., 2] - self.ref_keypoint_pos_w[..., 2])
 
     @cached_property
     def heading_err_rad(self) -> np.ndarray:
@@ -127,7 +127,8 @@ PAPER_REWARDS: dict[str, RewardTerm] = {
                                                                            s.task.hip_index)),
     "leg_deviation": RewardTerm(-0.01, lambda s: rewards.compute_joint_deviation(s.sim.joint_pos, s.task.home,
                                                                            s.task.leg_index)),
-    "keypoint_tracking": RewardTerm(1.0, lambda s: rewards.compute_keypoint_tracking(s.sim.keypoint_pos_w, s.ref_kp_w)),
+    "keypoint_tracking": RewardTerm(1.0, lambda s: rewards.compute_keypoint_tracking(s.sim.keypoint_pos_w,
+                                                                                    s.ref_keypoint_pos_w)),
     "joint_tracking": RewardTerm(1.0, lambda s: rewards.compute_joint_tracking(s.sim.joint_pos, s.ref.joint_pos)),
     "single_stance": RewardTerm(1.5, lambda s: rewards.compute_single_stance(s.stance_time_s, s.ref.keypoint_pos_w[:, 5:7, 2])),
 }
@@ -168,8 +169,9 @@ Termination = Callable[[StepInputs, Any], np.ndarray]
 
 
 def _paper_lost(s: StepInputs, lim: Any) -> np.ndarray:
-    kp_err = np.linalg.norm(s.sim.keypoint_pos_w - s.ref_kp_w, axis=-1).mean(axis=1)
-    return (s.keypoint_height_err_m.max(axis=1) > lim.max_keypoint_height_err_m) | (kp_err > lim.max_keypoint_err_m)
+    keypoint_err = np.linalg.norm(s.sim.keypoint_pos_w - s.ref_keypoint_pos_w, axis=-1).mean(axis=1)
+    too_high = s.keypoint_height_err_m.max(axis=1) > lim.max_keypoint_height_err_m
+    return too_high | (keypoint_err > lim.max_keypoint_err_m)
 
 
 PAPER_TERMINATIONS: dict[str, Termination] = {

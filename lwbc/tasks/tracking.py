@@ -59,6 +59,9 @@ from lwbc.tasks.config import (  # noqa: F401 (named here too)
 from lwbc.tasks.reference import ClipLike, ReferenceMotions
 from lwbc.tasks.sampling import PhaseSampler
 
+_STATE_ATTRIBUTES = {"episode_kp_reward": "episode_keypoint_reward"}
+"""Training-state arrays whose name differs from the attribute they restore (saved states keep their names)."""
+
 
 @dataclass
 class StepResult:
@@ -116,7 +119,7 @@ class TrackingTask:
         self.last_action = np.zeros((n, self.num_actions))
         self.last_residual = np.zeros((n, self.num_actions))
         self.stance_time_s = np.zeros(n)
-        self.episode_kp_reward = np.zeros(n)
+        self.episode_keypoint_reward = np.zeros(n)
         self.episode_steps = np.zeros(n, dtype=np.int64)
         self.episode_sums = {k: np.zeros(n) for k in self.weights}
         self.reset(np.arange(n))
@@ -173,7 +176,7 @@ class TrackingTask:
         self.last_action[ids] = 0.0
         self.last_residual[ids] = 0.0
         self.stance_time_s[ids] = 0.0
-        self.episode_kp_reward[ids] = 0.0
+        self.episode_keypoint_reward[ids] = 0.0
         self.episode_steps[ids] = 0
         for v in self.episode_sums.values():
             v[ids] = 0.0
@@ -184,12 +187,12 @@ class TrackingTask:
         sim = self.sim
         rot = sim.rot_wb
         frames = [self.ref.keypoints_at(self.clip, self.time_s + dt) for dt in REFERENCE_OFFSETS_S]
-        kp_w = np.stack(frames, axis=1) + self.ref_offset_w[:, None, None, :]  # (N, 6, 7, 3)
-        rel = kp_w - sim.base_pos_w[:, None, None, :]
-        kp_b = np.einsum("nji,nfkj->nfki", rot, rel)
+        keypoint_pos_w = np.stack(frames, axis=1) + self.ref_offset_w[:, None, None, :]  # (N, 6, 7, 3)
+        rel = keypoint_pos_w - sim.base_pos_w[:, None, None, :]
+        keypoint_pos_b = np.einsum("nji,nfkj->nfki", rot, rel)
         now = self.ref.frame(self.clip, self.time_s)
         cmd = now.joint_pos[:, self.command_index] - self.home[self.command_index]
-        parts = [kp_b.reshape(self.num_envs, -1), cmd]
+        parts = [keypoint_pos_b.reshape(self.num_envs, -1), cmd]
         if self.cfg.observation == "tracker":
             nxt = self.ref.frame(self.clip, self.time_s + self.dt_s)
             anchor_b = np.einsum("nji,nj->ni", rot, nxt.root_pos_w + self.ref_offset_w - sim.base_pos_w)
@@ -259,13 +262,13 @@ class TrackingTask:
         self.last_action = applied
         self.last_residual = residual
         # the curriculum's tracking criterion: the preset's keypoint kernel
-        self.episode_kp_reward += values["keypoint_tracking" if "keypoint_tracking" in values else "body_pos"]
+        self.episode_keypoint_reward += values["keypoint_tracking" if "keypoint_tracking" in values else "body_pos"]
         self.episode_steps += 1
 
         done = terminated | time_out
         done_ids = np.flatnonzero(done)
         log.update(self._finish_episodes(done_ids, terminated))
-        log["Task/mean_keypoint_err_m"] = float(np.linalg.norm(self.sim.keypoint_pos_w - inputs.ref_kp_w,
+        log["Task/mean_keypoint_err_m"] = float(np.linalg.norm(self.sim.keypoint_pos_w - inputs.ref_keypoint_pos_w,
                                                                axis=-1).mean())
         log["Task/regulariser_scale"] = ramp
         log["Task/sim_failures_total"] = float(info.failures_total)
@@ -283,14 +286,14 @@ class TrackingTask:
         for w in ids:
             if self.ref.difficulty[self.clip[w]] == "easy" or self.level > 0:
                 steps = max(int(self.episode_steps[w]), 1)
-                self._window.append((not bool(terminated[w]), float(self.episode_kp_reward[w]) / steps))
+                self._window.append((not bool(terminated[w]), float(self.episode_keypoint_reward[w]) / steps))
         out["Episode/termination_rate"] = float(np.mean(terminated[ids]))
         out["Episode/length_s"] = float(np.mean(self.episode_time_s[ids]))
         if self.cfg.curriculum and len(self._window) >= self.cfg.curriculum_window:
             success = float(np.mean([s for s, _ in self._window]))
-            kp = float(np.mean([k for _, k in self._window]))
-            out["Curriculum/success_rate"], out["Curriculum/keypoint_reward"] = success, kp
-            if success >= 0.8 and kp >= 0.6 and len(self.hard):
+            keypoint_reward = float(np.mean([k for _, k in self._window]))
+            out["Curriculum/success_rate"], out["Curriculum/keypoint_reward"] = success, keypoint_reward
+            if success >= 0.8 and keypoint_reward >= 0.6 and len(self.hard):
                 self.level = min(self.level + self.cfg.curriculum_step, self.cfg.curriculum_max_level)
             self._window.clear()
         return out
@@ -301,7 +304,7 @@ class TrackingTask:
         arrays = {"clip": self.clip, "time_s": self.time_s, "episode_time_s": self.episode_time_s,
                   "ref_offset_w": self.ref_offset_w,
                   "last_action": self.last_action, "stance_time_s": self.stance_time_s,
-                  "episode_kp_reward": self.episode_kp_reward, "episode_steps": self.episode_steps,
+                  "episode_kp_reward": self.episode_keypoint_reward, "episode_steps": self.episode_steps,
                   "last_residual": self.last_residual}
         if self.sampler is not None:
             arrays["sampler_failures"] = self.sampler.get_state()
@@ -318,7 +321,7 @@ class TrackingTask:
         for k in ("clip", "time_s", "episode_time_s", "ref_offset_w", "last_action", "stance_time_s",
                   "episode_kp_reward", "episode_steps"):
             # states saved before the relative-tracking offset existed had it at zero
-            getattr(self, k)[...] = arrays[k] if k in arrays or k != "ref_offset_w" else 0.0
+            getattr(self, _STATE_ATTRIBUTES.get(k, k))[...] = arrays[k] if k in arrays or k != "ref_offset_w" else 0.0
         # states written before the tracker preset had no residual history (it is zero at a reset)
         self.last_residual[...] = arrays.get("last_residual", 0.0)
         if self.sampler is not None:

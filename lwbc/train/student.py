@@ -290,7 +290,7 @@ class StudentTrainer:
                 eta_s = (time.time() - t_start) / (self.iteration - start) * (iterations - self.iteration)
                 log.info(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:6.0f} steps/s  "
                          f"loss {row['loss']:.4f}  kl {row['kl']:.3f}  act_err {row['action_err_rad']:.3f} rad  "
-                         f"kp {row['keypoint_tracking']:.3f}  beta {row['beta']:.2f}  ETA {eta_s / 60:6.1f} min")
+                         f"keypoint {row['keypoint_tracking']:.3f}  beta {row['beta']:.2f}  ETA {eta_s / 60:6.1f} min")
             if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations:
                 self.save()
         self._writer.flush()

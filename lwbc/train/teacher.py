@@ -243,7 +243,7 @@ class TeacherTrainer:
         update_threads = distributed.rank_threads(self.cfg.torch_threads, self.dist)
         collect_threads = self.cfg.collect_torch_threads or update_threads
         track_key = "Reward/keypoint_tracking" if "keypoint_tracking" in self.task.weights else "Reward/body_pos"
-        track_label = "kp" if track_key.endswith("keypoint_tracking") else "body"
+        track_label = "keypoint" if track_key.endswith("keypoint_tracking") else "body"
         cpu_mark = time.process_time()
         cpu_total = float(self.history[-1].get("cpu_s_total", 0.0)) if self.history else 0.0
         while self.iteration < iterations:

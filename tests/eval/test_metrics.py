@@ -9,38 +9,39 @@ from lwbc.errors import LwbcError
 from lwbc.eval import metrics as M
 
 
-def _kp(t: int = 5, k: int = 7) -> np.ndarray:
+def _keypoints(t: int = 5, k: int = 7) -> np.ndarray:
     return np.random.default_rng(0).normal(size=(t, k, 3))
 
 
 def test_motion_quality_perfect_tracking_is_one() -> None:
     """Identical trajectories must score the top of the (0, 1] range."""
-    kp, q = _kp(), np.zeros((5, 27))
-    assert M.compute_motion_quality(kp, kp, q, q) == pytest.approx(1.0)
+    keypoint, q = _keypoints(), np.zeros((5, 27))
+    assert M.compute_motion_quality(keypoint, keypoint, q, q) == pytest.approx(1.0)
 
 
 def test_motion_quality_hand_computed() -> None:
     """1 m on one keypoint and 2 rad on one joint give 0.5 e^-1/2 + 0.5 e^-1 (the reward kernels)."""
-    kp, q = _kp(), np.zeros((5, 27))
-    kp_err, q_err = kp.copy(), q.copy()
-    kp_err[:, 2, 0] += 1.0
+    keypoint, q = _keypoints(), np.zeros((5, 27))
+    keypoint_err, q_err = keypoint.copy(), q.copy()
+    keypoint_err[:, 2, 0] += 1.0
     q_err[:, 4] += 2.0
     expected = 0.5 * math.exp(-0.5) + 0.5 * math.exp(-1.0)
-    assert M.compute_motion_quality(kp_err, kp, q_err, q) == pytest.approx(expected)
+    assert M.compute_motion_quality(keypoint_err, keypoint, q_err, q) == pytest.approx(expected)
 
 
 def test_keypoint_error_in_millimetres() -> None:
     """A (3, 4, 0) cm offset on every keypoint is 50 mm."""
-    kp = _kp()
-    assert M.compute_keypoint_error_mm(kp + np.array([0.03, 0.04, 0.0]), kp) == pytest.approx(50.0)
+    keypoint = _keypoints()
+    assert M.compute_keypoint_error_mm(keypoint + np.array([0.03, 0.04, 0.0]), keypoint) == pytest.approx(50.0)
 
 
 def test_root_relative_error_ignores_whole_body_drift() -> None:
     """Shifting root and keypoints together is drift, not a pose error."""
-    kp, root = _kp(), np.zeros((5, 3))
+    keypoint, root = _keypoints(), np.zeros((5, 3))
     shift = np.array([1.0, -2.0, 0.5])
-    assert M.compute_root_relative_keypoint_error_mm(kp + shift, kp, root + shift, root) == pytest.approx(0.0)
-    assert M.compute_keypoint_error_mm(kp + shift, kp) > 2000
+    moved = M.compute_root_relative_keypoint_error_mm(keypoint + shift, keypoint, root + shift, root)
+    assert moved == pytest.approx(0.0)
+    assert M.compute_keypoint_error_mm(keypoint + shift, keypoint) > 2000
 
 
 def test_joint_error_is_mean_absolute_radians() -> None:
@@ -64,9 +65,9 @@ def test_velocity_and_acceleration_error() -> None:
 def test_jerk_of_a_cubic() -> None:
     """x = t^3 has a constant third derivative of 6 m/s^3."""
     t = np.arange(20) * 0.02
-    kp = np.zeros((20, 1, 3))
-    kp[:, 0, 0] = t**3
-    assert M.compute_jerk(kp, 0.02) == pytest.approx(6.0, rel=1e-6)
+    keypoint = np.zeros((20, 1, 3))
+    keypoint[:, 0, 0] = t**3
+    assert M.compute_jerk(keypoint, 0.02) == pytest.approx(6.0, rel=1e-6)
 
 
 def test_foot_sliding_counts_only_loaded_feet() -> None:
@@ -90,4 +91,4 @@ def test_success_and_stability() -> None:
 def test_mismatched_shapes_raise() -> None:
     """A reference of another length is a bug in the caller: one clear error."""
     with pytest.raises(LwbcError, match="same shape|share one shape"):
-        M.compute_keypoint_error_mm(_kp(5), _kp(6))
+        M.compute_keypoint_error_mm(_keypoints(5), _keypoints(6))

@@ -43,10 +43,10 @@ def test_fall_is_low_pelvis_or_tilt_past_sixty_degrees() -> None:
 def test_judge_step_thresholds_and_priority() -> None:
     """Each breach gives its reason just past its threshold; several at once give the highest priority."""
     fallen = np.array([False, False, False, False, True, False])
-    kp = np.array([0.49, 0.51, 0.1, 0.1, 0.9, 0.9])
+    keypoint_err = np.array([0.49, 0.51, 0.1, 0.1, 0.9, 0.9])
     yaw = np.array([44.0, 0.0, 46.0, 44.9, 90.0, 90.0])
     sim = np.array([False, False, False, False, False, True])
-    reasons = M.judge_step(fallen, kp, yaw, sim)
+    reasons = M.judge_step(fallen, keypoint_err, yaw, sim)
     assert reasons.tolist() == ["", "lost tracking", "heading lost", "", "fall", "simulator failure"]
     both = M.judge_step(np.zeros(1, bool), np.array([0.6]), np.array([50.0]), np.zeros(1, bool))
     assert both.tolist() == ["lost tracking"]
@@ -71,14 +71,14 @@ def test_first_failure_reports_reason_and_time() -> None:
 def test_keypoint_error_max_and_subsets() -> None:
     """Max takes the worst frame's mean; hands and feet see only their own keypoints."""
     ref = np.zeros((4, 7, 3))
-    kp = ref.copy()
-    kp[2, 3, 0] = 0.7  # left hand off by 0.7 m in one frame
-    assert M.compute_keypoint_error_mm(kp, ref, reduce="max") == pytest.approx(100.0)
-    assert M.compute_keypoint_error_mm(kp, ref) == pytest.approx(25.0)
-    assert M.compute_keypoint_error_mm(kp, ref, M.HAND_KEYPOINTS) == pytest.approx(87.5)
-    assert M.compute_keypoint_error_mm(kp, ref, M.FOOT_KEYPOINTS) == 0.0
+    keypoint = ref.copy()
+    keypoint[2, 3, 0] = 0.7  # left hand off by 0.7 m in one frame
+    assert M.compute_keypoint_error_mm(keypoint, ref, reduce="max") == pytest.approx(100.0)
+    assert M.compute_keypoint_error_mm(keypoint, ref) == pytest.approx(25.0)
+    assert M.compute_keypoint_error_mm(keypoint, ref, M.HAND_KEYPOINTS) == pytest.approx(87.5)
+    assert M.compute_keypoint_error_mm(keypoint, ref, M.FOOT_KEYPOINTS) == 0.0
     with pytest.raises(LwbcError, match="reduce"):
-        M.compute_keypoint_error_mm(kp, ref, reduce="median")
+        M.compute_keypoint_error_mm(keypoint, ref, reduce="median")
 
 
 def test_local_keypoint_error_ignores_heading_and_position_but_not_pose() -> None:
@@ -89,11 +89,12 @@ def test_local_keypoint_error_ignores_heading_and_position_but_not_pose() -> Non
     quat_ref = _yaw_quat(np.zeros(5))
     turn = math.pi / 2
     shift = np.array([2.0, -1.0, 0.0])
-    kp = _rotate_z(ref - root_ref[:, None], turn) + root_ref[:, None] + shift
+    keypoint = _rotate_z(ref - root_ref[:, None], turn) + root_ref[:, None] + shift
     root, quat = root_ref + shift, _yaw_quat(np.full(5, turn))
-    assert M.compute_local_keypoint_error_mm(kp, ref, root, root_ref, quat, quat_ref) == pytest.approx(0.0, abs=1e-9)
-    assert M.compute_root_relative_keypoint_error_mm(kp, ref, root, root_ref) > 100  # not yaw-aligned
-    bent = kp.copy()
+    local = M.compute_local_keypoint_error_mm(keypoint, ref, root, root_ref, quat, quat_ref)
+    assert local == pytest.approx(0.0, abs=1e-9)
+    assert M.compute_root_relative_keypoint_error_mm(keypoint, ref, root, root_ref) > 100  # not yaw-aligned
+    bent = keypoint.copy()
     bent[:, 4, 2] += 0.07
     assert M.compute_local_keypoint_error_mm(bent, ref, root, root_ref, quat, quat_ref) == pytest.approx(10.0)
 
@@ -125,10 +126,11 @@ def test_root_velocity_error() -> None:
 
 def test_paper_motion_quality_keeps_the_paper_kernels() -> None:
     """The paper's kernels: 1 m on one keypoint and 2 rad on one joint give 0.5 e^-1/2 + 0.5 e^-1."""
-    kp, q = np.zeros((3, 7, 3)), np.zeros((3, 27))
-    kp_err, q_err = kp.copy(), q.copy()
-    kp_err[:, 0, 0], q_err[:, 0] = 1.0, 2.0
-    assert M.compute_motion_quality(kp_err, kp, q_err, q) == pytest.approx(0.5 * math.exp(-0.5) + 0.5 * math.exp(-1))
+    keypoint, q = np.zeros((3, 7, 3)), np.zeros((3, 27))
+    keypoint_err, q_err = keypoint.copy(), q.copy()
+    keypoint_err[:, 0, 0], q_err[:, 0] = 1.0, 2.0
+    expected = 0.5 * math.exp(-0.5) + 0.5 * math.exp(-1)
+    assert M.compute_motion_quality(keypoint_err, keypoint, q_err, q) == pytest.approx(expected)
 
 
 # -- foot behaviour ----------------------------------------------------------------------------------

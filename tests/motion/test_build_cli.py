@@ -70,7 +70,8 @@ def test_info_prints_the_clip_table(tmp_path: Path, capsys: pytest.CaptureFixtur
     capsys.readouterr()
     assert cli.main(["motion", "info", str(out)]) == 0
     text = capsys.readouterr().out
-    for word in ("clip", "duration_s", "difficulty", "mean_kp_err_cm", "captions", "stand_still", "wave_right_hand"):
+    for word in ("clip", "duration_s", "difficulty", "mean_keypoint_err_cm", "captions", "stand_still",
+                 "wave_right_hand"):
         assert word in text
     assert cli.main(["motion", "info", str(out), "--json"]) == 0
     info = last_json(capsys.readouterr().out)

@@ -96,12 +96,12 @@ def test_toe_and_heel_pivots_keep_the_pivot_point_still() -> None:
                         np.array([[0.132, 0.0, -0.0526], [-0.054, 0.0, -0.0526], [0.05, 0.026, -0.0526]]))
     pitch = np.r_[np.linspace(-0.4, -0.04, 10), np.zeros(10), np.linspace(0.04, 0.5, 10)]
     rot = yaw_pitch_frames(np.full(num, 0.2), pitch)
-    kp = np.tile([0.3, 0.1, sole.rest_z], (num, 1))
+    keypoint = np.tile([0.3, 0.1, sole.rest_z], (num, 1))
     contact = np.ones(num, dtype=bool)
     flat = np.abs(pitch) < 1e-9
-    kp_c, rot_c, pivot = contact_targets(kp, rot, contact, flat, sole, ramp_frames=1)
-    toe = kp_c + np.einsum("tij,j->ti", rot_c, sole.toe_f - sole.keypoint_f)
-    heel = kp_c + np.einsum("tij,j->ti", rot_c, sole.heel_f - sole.keypoint_f)
+    keypoint_c, rot_c, pivot = contact_targets(keypoint, rot, contact, flat, sole, ramp_frames=1)
+    toe = keypoint_c + np.einsum("tij,j->ti", rot_c, sole.toe_f - sole.keypoint_f)
+    heel = keypoint_c + np.einsum("tij,j->ti", rot_c, sole.heel_f - sole.keypoint_f)
     assert np.all(pivot[:10] == -1) and np.all(pivot[10:20] == 0) and np.all(pivot[20:] == 1)
     assert np.allclose(heel[:20], heel[10], atol=1e-12) and np.allclose(heel[10, 2], 0.0, atol=1e-12)
     assert np.allclose(toe[10:], toe[10], atol=1e-12) and np.allclose(toe[10, 2], 0.0, atol=1e-12)

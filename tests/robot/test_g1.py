@@ -151,14 +151,14 @@ def test_mirrored_model_is_geometrically_symmetric(model27: mujoco.MjModel) -> N
     q[7:] += rng.normal(scale=0.2, size=27)
     data.qpos[:] = q
     mujoco.mj_kinematics(model27, data)
-    kp = np.array([data.site(f"kp_{n}").xpos.copy() for n in KEYPOINT_NAMES])
+    keypoint = np.array([data.site(f"kp_{n}").xpos.copy() for n in KEYPOINT_NAMES])
     q_m = q.copy()
     q_m[7:] = sign * q[7:][perm]
     data.qpos[:] = q_m
     mujoco.mj_kinematics(model27, data)
-    kp_m = np.array([data.site(f"kp_{n}").xpos.copy() for n in KEYPOINT_NAMES])
+    keypoint_m = np.array([data.site(f"kp_{n}").xpos.copy() for n in KEYPOINT_NAMES])
     kperm = name_mirror_perm(KEYPOINT_NAMES)
-    assert np.allclose(kp_m, kp[kperm] * np.array([1, -1, 1]), atol=2e-3)
+    assert np.allclose(keypoint_m, keypoint[kperm] * np.array([1, -1, 1]), atol=2e-3)
 
 
 def test_external_mjcf_with_a_missing_joint_lists_it(tmp_path) -> None:

@@ -45,12 +45,13 @@ def test_standing_at_home_the_blocks_hold_what_they_say(sim: BatchedSim) -> None
 def test_keypoints_in_the_base_frame_sit_where_the_robot_has_them(sim: BatchedSim) -> None:
     """At home the torso is above the pelvis, the feet ~0.78 m below, left hand at +y."""
     sim.reset(np.arange(3))
-    kp = sim.teacher_state()[:, T["keypoint_pos_b"]].reshape(3, len(KEYPOINT_NAMES), 3)
-    assert np.allclose(kp, sim.keypoint_pos_b)
+    keypoint_pos_b = sim.teacher_state()[:, T["keypoint_pos_b"]].reshape(3, len(KEYPOINT_NAMES), 3)
+    assert np.allclose(keypoint_pos_b, sim.keypoint_pos_b)
     idx = {k: i for i, k in enumerate(KEYPOINT_NAMES)}
-    assert np.all(kp[:, idx["torso"], 2] > 0.0)
-    assert np.allclose(kp[:, idx["left_foot"], 2], -sim.base_pos_w[:, 2], atol=0.01)
-    assert np.all(kp[:, idx["left_hand"], 1] > 0.1) and np.all(kp[:, idx["right_hand"], 1] < -0.1)
+    assert np.all(keypoint_pos_b[:, idx["torso"], 2] > 0.0)
+    assert np.allclose(keypoint_pos_b[:, idx["left_foot"], 2], -sim.base_pos_w[:, 2], atol=0.01)
+    assert np.all(keypoint_pos_b[:, idx["left_hand"], 1] > 0.1)
+    assert np.all(keypoint_pos_b[:, idx["right_hand"], 1] < -0.1)
 
 
 def test_privileged_block_reports_the_world_parameters(sim: BatchedSim) -> None:

@@ -255,7 +255,7 @@ def test_teleport_sets_the_state_without_reset_draws() -> None:
     with BatchedSim(make_sim_cfg(2, seed=1, threads=1, randomization=make_randomization_cfg())) as sim:
         qpos, qvel = sim.qpos.copy(), np.zeros((2, sim.qvel.shape[1]))
         qpos[:, 0] += 1.5
-        kp_before = sim.keypoint_pos_w.copy()
+        keypoint_before = sim.keypoint_pos_w.copy()
         sim.teleport([0, 1], qpos, qvel)
         assert np.array_equal(sim.qpos, qpos) and np.all(sim.qvel == 0.0)
-        assert np.allclose(sim.keypoint_pos_w[..., 0] - kp_before[..., 0], 1.5, atol=1e-9)
+        assert np.allclose(sim.keypoint_pos_w[..., 0] - keypoint_before[..., 0], 1.5, atol=1e-9)

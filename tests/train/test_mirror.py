@@ -38,8 +38,8 @@ def test_keypoints_swap_sides() -> None:
     """The left hand's keypoint becomes the right hand's, reflected."""
     x = np.zeros(316)
     o = offsets(TEACHER_OBS_LAYOUT)
-    kp = np.zeros((7, 3))
-    kp[3] = [0.3, 0.2, 0.1]  # left hand
-    x[o["keypoint_pos_b"]] = kp.reshape(-1)
+    keypoint_pos_b = np.zeros((7, 3))
+    keypoint_pos_b[3] = [0.3, 0.2, 0.1]  # left hand
+    x[o["keypoint_pos_b"]] = keypoint_pos_b.reshape(-1)
     y = _apply(teacher_obs_mirror(), x)[o["keypoint_pos_b"]].reshape(7, 3)
     assert np.allclose(y[4], [0.3, -0.2, 0.1]) and np.allclose(y[3], 0.0)

@@ -30,14 +30,15 @@ def test_anchor_position_fails_a_robot_left_behind() -> None:
 def test_body_positions_are_anchor_relative_and_heading_aligned() -> None:
     """Moving and turning the whole body together keeps body_pos at 1; a wrong pose lowers it."""
     rng = np.random.default_rng(0)
-    kp = rng.normal(size=(1, 7, 3))
+    keypoint_pos = rng.normal(size=(1, 7, 3))
     anchor = np.array([[0.1, 0.2, 0.8]])
     rot = _yaw(30)
-    rel = T.heading_frame_positions(kp, anchor, rot)
-    moved_kp = np.einsum("nij,nkj->nki", _yaw(120), kp - anchor[:, None, :] * [1, 1, 0]) + [2.0, -1.0, 0.0]
-    moved_kp[..., 2] = kp[..., 2]
+    rel = T.heading_frame_positions(keypoint_pos, anchor, rot)
+    moved_keypoint_pos = (np.einsum("nij,nkj->nki", _yaw(120), keypoint_pos - anchor[:, None, :] * [1, 1, 0])
+                          + [2.0, -1.0, 0.0])
+    moved_keypoint_pos[..., 2] = keypoint_pos[..., 2]
     moved_anchor = np.array([[2.0, -1.0, 0.8]]) + np.einsum("nij,nj->ni", _yaw(120), anchor * [0, 0, 0])
-    moved_rel = T.heading_frame_positions(moved_kp, moved_anchor, _yaw(150))
+    moved_rel = T.heading_frame_positions(moved_keypoint_pos, moved_anchor, _yaw(150))
     assert np.allclose(rel, moved_rel)
     assert T.compute_body_pos(rel, moved_rel)[0] > 1 - 1e-12
     wrong = rel.copy()
