@@ -67,10 +67,10 @@ def _path(t: np.ndarray, v_fwd: np.ndarray | float = 0.0, v_lat: np.ndarray | fl
     return make_path(t, np.stack([full(v_fwd), full(v_lat)], -1), full(yaw).copy())
 
 
-def walk(speed_mps: float, t_off: float, ramp_s: float) -> Build:
+def walk(speed_m_per_s: float, t_off: float, ramp_s: float) -> Build:
     """Walking straight ahead (backwards for a negative speed) from 0.8 s until ``t_off``."""
     def build(t: np.ndarray) -> tuple[BodyInputs, Holds]:
-        path = _path(t, v_fwd=speed_mps * window(t, 0.8, t_off, ramp_s))
+        path = _path(t, v_fwd=speed_m_per_s * window(t, 0.8, t_off, ramp_s))
         return _locomotion(t, path, make_walk_gait_cfg(), [(1, 0.8, t_off)])
     return build
 

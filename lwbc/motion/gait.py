@@ -27,7 +27,7 @@ WALK_HALF_WIDTH_M = STANCE_HALF_WIDTH_M
 class GaitCfg:
     """Step timing and foot shape of a gait; each table is interpolated over body speed (m/s)."""
 
-    speeds_mps: tuple[float, ...]
+    speeds_m_per_s: tuple[float, ...]
     """Body speeds at which the tables are given, increasing."""
     period_s: tuple[float, ...]
     """Time between consecutive lift-offs (one step)."""
@@ -70,20 +70,20 @@ class GaitCfg:
     """Point of a stance (fraction from touch-down) at which the pelvis passes over the foot."""
 
     def __post_init__(self) -> None:
-        n = len(self.speeds_mps)
+        n = len(self.speeds_m_per_s)
         for name in ("period_s", "swing_s", "swing_height_m", "half_width_m"):
             if len(getattr(self, name)) != n:
                 raise LwbcError(f"GaitCfg.{name} needs {n} values (one per speed), got {len(getattr(self, name))}")
-        if n == 0 or np.any(np.diff(self.speeds_mps) <= 0):
-            raise LwbcError(f"GaitCfg.speeds_mps must be non-empty and increasing, got {self.speeds_mps}")
+        if n == 0 or np.any(np.diff(self.speeds_m_per_s) <= 0):
+            raise LwbcError(f"GaitCfg.speeds_m_per_s must be non-empty and increasing, got {self.speeds_m_per_s}")
         if np.any(2 * np.asarray(self.period_s) <= np.asarray(self.swing_s)) or min(self.swing_s) <= 0:
             raise LwbcError("GaitCfg: each swing must be positive and shorter than two step periods")
         if not 0.0 <= self.swing_delay < 0.5 or not 0.0 < self.land_roll_frac + self.push_roll_frac <= 1.0:
             raise LwbcError("GaitCfg: swing_delay must be in [0, 0.5) and the two roll fractions sum to at most 1")
 
-    def at(self, table: str, speed_mps: float) -> float:
+    def at(self, table: str, speed_m_per_s: float) -> float:
         """Value of a speed table (``period_s``, ``swing_s``, ...) at a body speed."""
-        return float(np.interp(speed_mps, self.speeds_mps, getattr(self, table)))
+        return float(np.interp(speed_m_per_s, self.speeds_m_per_s, getattr(self, table)))
 
 
 def make_gait_cfg(period_s: float, swing_s: float, swing_height_m: float,
