@@ -1,9 +1,10 @@
 """The built-in captioned motion library: deterministic procedural human motions, no data files.
 
 Each recipe drives the rigid skeleton of :mod:`lwbc.motion.procedural` with continuous-time
-inputs on a 1 kHz grid (footstep plans, keyframed gestures), which are then sampled at the
-requested frame rate, so a motion is the same at any fps. Left/right variants are exact mirror
-images of their right/left recipe. Every motion starts and ends in a relaxed standing pose.
+inputs on a 500 Hz grid (``FINE_RATE_HZ``: footstep plans, keyframed gestures), which are then
+sampled at the requested frame rate, so a motion is the same at any fps. Left/right variants are
+exact mirror images of their right/left recipe. Every motion starts and ends in a relaxed
+standing pose.
 
 This module holds the catalogue (names, captions, difficulty, duration, recipe) and renders it;
 the recipes themselves are in :mod:`lwbc.motion.builtin_locomotion` (walking, running, side
