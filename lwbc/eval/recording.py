@@ -20,7 +20,7 @@ from mcap.records import Channel, DataEnd, Footer, Message, Metadata
 from mcap.stream_reader import StreamReader
 
 from lwbc.errors import LwbcError
-from lwbc.eval.mcap_log import READABLE_FORMAT_VERSIONS, ROLLOUT_FORMAT_VERSION
+from lwbc.eval.mcap_format import READABLE_FORMAT_VERSIONS, ROLLOUT_FORMAT_VERSION
 
 try:
     from zstandard import ZstdError  # a zstd chunk cut in the middle

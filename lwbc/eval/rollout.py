@@ -38,7 +38,8 @@ from lwbc.eval.command_fidelity import ReferenceSignatures, keypoint_signature, 
 from lwbc.eval.drive import FALL_HEIGHT_M, MAX_TILT_GRAVITY_Z, count_falls, fall_onsets, is_fallen
 from lwbc.eval.ghost import CommandGhost
 from lwbc.eval.loop import control_steps
-from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
+from lwbc.eval.mcap_format import make_rollout_metadata
+from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg
 from lwbc.eval.plan import Plan, PlanProgress
 from lwbc.eval.provenance import encoder_for
 from lwbc.policies.checkpoint import Policy

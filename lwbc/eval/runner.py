@@ -47,7 +47,8 @@ from lwbc.errors import LwbcError
 from lwbc.eval import metrics
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.loop import ControlStep, TaskStepper, control_steps
-from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
+from lwbc.eval.mcap_format import make_rollout_metadata
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg
 from lwbc.eval.policies import EvalPolicy, reference_state
 from lwbc.eval.provenance import file_sha256
 from lwbc.eval.planning import Episode, batches, make_suite_randomization, plan_episodes

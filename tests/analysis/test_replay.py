@@ -19,7 +19,8 @@ from lwbc.analysis import replay
 from lwbc.cli.replay import run_replay
 from lwbc.cli.run import run_run
 from lwbc.errors import LwbcError
-from lwbc.eval.mcap_log import RolloutWriter, make_rollout_metadata
+from lwbc.eval.mcap_format import make_rollout_metadata
+from lwbc.eval.mcap_log import RolloutWriter
 from lwbc.eval.plan import parse_plan
 from lwbc.eval.rollout import run_plan
 from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint

@@ -44,7 +44,8 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def rollout_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 1 s rollout written directly: the robot at home sways, the reference ghost 0.4 m to its left."""
-    from lwbc.eval.mcap_log import RolloutWriter, make_rollout_metadata
+    from lwbc.eval.mcap_format import make_rollout_metadata
+    from lwbc.eval.mcap_log import RolloutWriter
     from lwbc.robot.g1 import build_g1_model, make_g1_cfg
     from lwbc.robot.joints import JOINT_NAMES_27
 

@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 
 from lwbc.cli import main
 from lwbc.eval.foxglove import PROTOBUF_CLASSES, read_channels, read_proto
-from lwbc.eval.mcap_log import TOPICS
+from lwbc.eval.mcap_format import TOPICS
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg
 from lwbc.robot.joints import JOINT_NAMES_27
 

@@ -16,9 +16,8 @@ from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
 from lwbc.errors import LwbcError
-from lwbc.eval.mcap_log import (
-    ROLLOUT_FORMAT_VERSION, SCHEMAS, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata,
-)
+from lwbc.eval.mcap_format import ROLLOUT_FORMAT_VERSION, SCHEMAS, make_rollout_metadata
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg
 from lwbc.eval.plan import parse_plan
 from lwbc.eval.rollout import count_falls, is_fallen, run_plan
 from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint

@@ -10,7 +10,8 @@ import pytest
 
 from lwbc.eval.recording import read_rollout
 from lwbc.errors import LwbcError
-from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
+from lwbc.eval.mcap_format import make_rollout_metadata
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg
 from lwbc.robot.joints import JOINT_NAMES_27
 
