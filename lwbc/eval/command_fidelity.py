@@ -44,15 +44,15 @@ CHECK_PREFIX = "fidelity_"
 def keypoint_signature(pelvis_pos_w: np.ndarray, pelvis_quat_wxyz: np.ndarray, keypoint_pos_w: np.ndarray,
                        dt_s: float, fallen: np.ndarray | None = None) -> Signature:
     """Signature of a span from the pelvis (T, 3), its orientation (T, 4) and the 7 tracked keypoints (T, 7, 3)."""
-    kp = np.asarray(keypoint_pos_w, np.float64)
-    return compute_signature(pelvis_pos_w, pelvis_quat_wxyz, kp[:, HANDS], kp[:, FEET], dt_s, fallen)
+    keypoint = np.asarray(keypoint_pos_w, np.float64)
+    return compute_signature(pelvis_pos_w, pelvis_quat_wxyz, keypoint[:, HANDS], keypoint[:, FEET], dt_s, fallen)
 
 
 def clip_signature(clip, frames: int, dt_s: float) -> Signature:
     """Signature of a library clip's first ``frames`` frames at spacing ``dt_s`` (its last frame held)."""
     stride = max(1, int(round(dt_s * float(clip.fps))))
     index = np.minimum(np.arange(max(frames, 2)) * stride, clip.num_frames - 1)
-    return keypoint_signature(clip.root_pos_w[index], clip.root_quat_wxyz[index], clip.keypoints_pos_w[index],
+    return keypoint_signature(clip.root_pos_w[index], clip.root_quat_wxyz[index], clip.keypoint_pos_w[index],
                               stride / float(clip.fps))
 
 

@@ -47,7 +47,8 @@ from lwbc.errors import LwbcError
 from lwbc.eval import metrics
 from lwbc.eval.episode import EpisodeBuffer, Failure, episode_metrics
 from lwbc.eval.loop import ControlStep, TaskStepper, control_steps
-from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg, make_rollout_metadata
+from lwbc.eval.mcap_format import make_rollout_metadata
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg
 from lwbc.eval.policies import EvalPolicy, reference_state
 from lwbc.eval.provenance import file_sha256
 from lwbc.eval.planning import Episode, batches, make_suite_randomization, plan_episodes
@@ -133,7 +134,7 @@ class EpisodeRecorder:
             raise
 
     def log(self, step: int, active: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, targets_rad: np.ndarray,
-            latent: np.ndarray | None, reference_keypoints_pos_w: np.ndarray, sim_failed: np.ndarray,
+            latent: np.ndarray | None, reference_keypoint_pos_w: np.ndarray, sim_failed: np.ndarray,
             torques_nm: np.ndarray | None = None, reference_qpos: np.ndarray | None = None) -> None:
         """Record control step ``step`` of the active worlds: the state before it, what was applied, the
         torques it produced and (clip episodes) the reference robot state of that instant."""
@@ -143,7 +144,7 @@ class EpisodeRecorder:
             if writer is not None:
                 writer.log_step(step * self.dt_s, qpos[w], qvel[w], targets_rad[w], self.commands[w],
                                 latent=None if latent is None else latent[w],
-                                reference_keypoints_pos_w=reference_keypoints_pos_w[w] if self.with_reference else None,
+                                reference_keypoint_pos_w=reference_keypoint_pos_w[w] if self.with_reference else None,
                                 fallen=bool(fallen[w]),
                                 sim_failed=bool(sim_failed[w]),
                                 torques_nm=None if torques_nm is None else torques_nm[w],
@@ -155,14 +156,14 @@ class EpisodeRecorder:
         robot's qpos and qvel and the reference keypoints (world frame) and robot state of that instant."""
         task = self.task
         qpos, qvel = task.sim.qpos.copy(), task.sim.qvel.copy()
-        ref_kp_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
-        self._before = (qpos, qvel, ref_kp_w, reference_state(task)[0])
+        ref_keypoint_pos_w = task.ref.frame(task.clip, task.time_s).keypoint_pos_w + task.ref_offset_w[:, None, :]
+        self._before = (qpos, qvel, ref_keypoint_pos_w, reference_state(task)[0])
 
     def after_step(self, step: ControlStep, active: np.ndarray) -> None:
         """Log an applied step of the ``active`` worlds (:meth:`log`) with the state read before it."""
         sim = self.task.sim
-        qpos, qvel, ref_kp_w, ref_qpos = self._before
-        self.log(step.t, active, qpos, qvel, sim.last_targets, step.latent, ref_kp_w, step.sim_failed,
+        qpos, qvel, ref_keypoint_pos_w, ref_qpos = self._before
+        self.log(step.t, active, qpos, qvel, sim.last_targets, step.latent, ref_keypoint_pos_w, step.sim_failed,
                  sim.actuator_torque, ref_qpos)
 
     def finish(self, world: int, summary: dict[str, object]) -> None:

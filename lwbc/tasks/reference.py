@@ -26,7 +26,7 @@ class ClipLike(Protocol):
     root_quat_wxyz: np.ndarray  # (T, 4) w, x, y, z
     joint_pos: np.ndarray       # (T, J) absolute joint angles
     joint_vel: np.ndarray       # (T, J)
-    keypoints_pos_w: np.ndarray  # (T, K, 3)
+    keypoint_pos_w: np.ndarray  # (T, K, 3)
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class ReferenceFrame:
     """Reference quantities of N worlds at one instant."""
 
     root_pos_w: np.ndarray       # (N, 3)
-    root_quat_w: np.ndarray      # (N, 4)
+    root_quat_wxyz: np.ndarray   # (N, 4) w, x, y, z
     root_lin_vel_w: np.ndarray   # (N, 3)
     root_ang_vel_w: np.ndarray   # (N, 3)
     joint_pos: np.ndarray        # (N, J)
@@ -96,15 +96,15 @@ class ReferenceMotions:
         self.start = np.concatenate([[0], np.cumsum(self.num_frames)[:-1]]).astype(np.int64)
         self.duration_s = (self.num_frames - 1) / self.fps
         self.root_pos_w = np.concatenate([c.root_pos_w for c in clips])
-        self.root_quat_w = np.concatenate([c.root_quat_wxyz for c in clips])
+        self.root_quat_wxyz = np.concatenate([c.root_quat_wxyz for c in clips])
         self.joint_pos = np.concatenate([c.joint_pos for c in clips])
         self.joint_vel = np.concatenate([c.joint_vel for c in clips])
-        self.keypoint_pos_w = np.concatenate([c.keypoints_pos_w for c in clips])
+        self.keypoint_pos_w = np.concatenate([c.keypoint_pos_w for c in clips])
         self.root_lin_vel_w = np.concatenate([np.gradient(c.root_pos_w, 1.0 / self.fps, axis=0)
                                               if len(c.root_pos_w) > 1 else np.zeros_like(c.root_pos_w)
                                               for c in clips])
         self.root_ang_vel_w = np.concatenate([_angular_velocity_w(c.root_quat_wxyz, self.fps) for c in clips])
-        feet = [np.asarray(c.keypoints_pos_w)[:, FOOT_KEYPOINTS] for c in clips]
+        feet = [np.asarray(c.keypoint_pos_w)[:, FOOT_KEYPOINTS] for c in clips]
         self.foot_vel_w = np.concatenate([np.gradient(f, 1.0 / self.fps, axis=0) if len(f) > 1 else np.zeros_like(f)
                                           for f in feet])
         """(F, 2, 3) left/right foot keypoint velocities, world frame."""
@@ -133,12 +133,12 @@ class ReferenceMotions:
             wx = w.reshape(w.shape + (1,) * (x.ndim - 2))
             return x[a] * (1.0 - wx) + x[b] * wx
 
-        qa, qb = self.root_quat_w[a], self.root_quat_w[b]
+        qa, qb = self.root_quat_wxyz[a], self.root_quat_wxyz[b]
         qb = np.where(np.sum(qa * qb, axis=1, keepdims=True) < 0, -qb, qb)
         quat = qa * (1.0 - w) + qb * w
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         return ReferenceFrame(
-            root_pos_w=lerp(self.root_pos_w), root_quat_w=quat,
+            root_pos_w=lerp(self.root_pos_w), root_quat_wxyz=quat,
             root_lin_vel_w=lerp(self.root_lin_vel_w), root_ang_vel_w=lerp(self.root_ang_vel_w),
             joint_pos=lerp(self.joint_pos), joint_vel=lerp(self.joint_vel),
             keypoint_pos_w=lerp(self.keypoint_pos_w),

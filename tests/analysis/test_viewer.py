@@ -44,7 +44,8 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def rollout_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 1 s rollout written directly: the robot at home sways, the reference ghost 0.4 m to its left."""
-    from lwbc.eval.mcap_log import RolloutWriter, make_rollout_metadata
+    from lwbc.eval.mcap_format import make_rollout_metadata
+    from lwbc.eval.mcap_log import RolloutWriter
     from lwbc.robot.g1 import build_g1_model, make_g1_cfg
     from lwbc.robot.joints import JOINT_NAMES_27
 
@@ -60,7 +61,7 @@ def rollout_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
             ref[1] += 0.4
             writer.log_step(0.02 * k, q, np.zeros(model.nv), q[7:], {"text": "walk forward", "index": 0,
                                                                       "start_s": 0.0, "duration_s": 1.0},
-                            reference_keypoints_pos_w=np.zeros((7, 3)), reference_qpos=ref,
+                            reference_keypoint_pos_w=np.zeros((7, 3)), reference_qpos=ref,
                             torques_nm=np.zeros(27))
     return out
 

@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 
 from lwbc.cli import main
 from lwbc.eval.foxglove import PROTOBUF_CLASSES, read_channels, read_proto
-from lwbc.eval.mcap_log import TOPICS
+from lwbc.eval.mcap_format import TOPICS
 from lwbc.robot.g1 import build_g1_model, make_g1_cfg
 from lwbc.robot.joints import JOINT_NAMES_27
 
@@ -137,6 +137,6 @@ def test_version_1_files_still_replay() -> None:
 
     rollout = read_rollout(V1_FILE)
     assert rollout.records["lwbc"]["format_version"] == "1" and rollout.qpos.shape == (10, 34)
-    assert rollout.reference_qpos is None and rollout.reference_keypoints_pos_w is not None
+    assert rollout.reference_qpos is None and rollout.reference_keypoint_pos_w is not None
     assert summarize_rollout(rollout)["steps"] == 10
     assert "/robot/geometry" not in read_channels(V1_FILE)

@@ -16,9 +16,8 @@ from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
 from lwbc.errors import LwbcError
-from lwbc.eval.mcap_log import (
-    ROLLOUT_FORMAT_VERSION, SCHEMAS, RolloutWriter, make_mcap_log_cfg, make_rollout_metadata,
-)
+from lwbc.eval.mcap_format import ROLLOUT_FORMAT_VERSION, SCHEMAS, make_rollout_metadata
+from lwbc.eval.mcap_log import RolloutWriter, make_mcap_log_cfg
 from lwbc.eval.plan import parse_plan
 from lwbc.eval.rollout import count_falls, is_fallen, run_plan
 from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
@@ -184,7 +183,7 @@ def test_writer_records_reference_keypoints_with_lz4(tmp_path: Path) -> None:
         for k in range(3):
             writer.log_step(0.02 * k, model.key("home").qpos, np.zeros(model.nv), model.key("home").qpos[7:],
                             {"text": "stand", "index": 0, "start_s": 0.0, "duration_s": 0.06},
-                            reference_keypoints_pos_w=ref + k)
+                            reference_keypoint_pos_w=ref + k)
     msgs = messages(tmp_path / "ref.mcap")
     assert "/tf" not in msgs and "/latent" not in msgs
     last = msgs["/reference/keypoints"][2][1]
