@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import errno
 import socket
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -197,50 +196,28 @@ def view_rollout(path: str, host: str = "127.0.0.1", port: int = 8080, serve_s: 
 def view_live(policy: str, text: str, host: str = "127.0.0.1", port: int = 8080, serve_s: float | None = None,
               reference_clips: list | None = None) -> dict[str, Any]:
     """Run a student live at real time, its command set from the page's text box; the ghost plays each
-    command's reference clip from ``reference_clips`` (default: the built-in library)."""
-    from lwbc.eval.command_fidelity import resolve_family
-    from lwbc.eval.ghost import CommandGhost
-    from lwbc.eval.provenance import encoder_for
-    from lwbc.eval.rollout import _default_references
-    from lwbc.policies.checkpoint import read_checkpoint, resolve_checkpoint
-    from lwbc.policies.loading import load_policy
-    from lwbc.sim.batch import BatchedSim, make_sim_cfg
+    command's reference clip from ``reference_clips`` (default: the built-in library). The evaluation
+    stage simulates it (:class:`lwbc.eval.live.LiveStudent`); this page only draws it."""
+    from lwbc.eval.live import LiveStudent
 
-    path = resolve_checkpoint(policy)
-    meta, _ = read_checkpoint(path)
-    if meta["kind"] == "teacher":
-        raise LwbcError(f"{path}: live play follows text; give a student (cvae or mlp), not a teacher")
-    if not text.strip():
-        raise LwbcError("--text must hold a command, e.g. --text 'walk forward'")
-    encoder = encoder_for(meta)
-    student = load_policy(path, encoder=encoder)
-    sim = BatchedSim(make_sim_cfg(1, leg_natural_freq_hz=student.contract.leg_natural_freq_hz))
-    clips = reference_clips if reference_clips is not None else _default_references()
-    server = _server(host, port, f"lwbc view --policy {path.name}")
-    robot = RobotNodes(server, sim.base_model, "robot", ROBOT_RGB)
-    ghost_nodes = RobotNodes(server, sim.base_model, "reference", tuple(int(255 * c) for c in GHOST_RGBA[:3]),
+    live = LiveStudent(policy, text, reference_clips)
+    server = _server(host, port, f"lwbc view --policy {live.path.name}")
+    robot = RobotNodes(server, live.model, "robot", ROBOT_RGB)
+    ghost_nodes = RobotNodes(server, live.model, "reference", tuple(int(255 * c) for c in GHOST_RGBA[:3]),
                              GHOST_RGBA[3])
-    server.gui.add_markdown(f"**live**: {meta['kind']} {path.name} ({encoder.id})")
+    server.gui.add_markdown(f"**live**: {live.meta['kind']} {live.path.name} ({live.encoder.id})")
     box = server.gui.add_text("command", initial_value=text)
     play = server.gui.add_button("play / pause")
     speed = server.gui.add_dropdown("speed", options=SPEEDS, initial_value="1")
     reset = server.gui.add_button("reset robot")
     metrics_md = server.gui.add_markdown("")
-    lock = threading.Lock()
-    state: dict[str, Any] = {"playing": True, "text": None, "emb": None, "ghost": None, "start_s": 0.0, "t": 0.0}
-
-    def set_command(new: str) -> None:
-        with lock:
-            state.update(text=new, emb=np.asarray(encoder.encode([new]), np.float32), start_s=state["t"],
-                         ghost=CommandGhost([resolve_family(new, None, clips, encoder.encode)], clips))
-
-    set_command(text)
-    box.on_update(lambda _: set_command(box.value) if box.value.strip() else None)
+    state: dict[str, Any] = {"playing": True}
+    box.on_update(lambda _: live.set_command(box.value) if box.value.strip() else None)
     play.on_click(lambda _: state.update(playing=not state["playing"]))
-    reset.on_click(lambda _: (sim.reset([0]), student.reset(None), set_command(state["text"])))
-    _aim(server, sim.qpos[0, :3] - np.array([0.0, 0.0, 0.2]))
+    reset.on_click(lambda _: live.reset())
+    _aim(server, live.robot_qpos()[:3] - np.array([0.0, 0.0, 0.2]))
     started = last = time.monotonic()
-    budget, shown = 0.0, None
+    budget = 0.0
     try:
         while serve_s is None or time.monotonic() - started < serve_s:
             time.sleep(0.005)
@@ -249,24 +226,19 @@ def view_live(policy: str, text: str, host: str = "127.0.0.1", port: int = 8080,
             if not state["playing"]:
                 continue
             # control steps owed to real time (at most 5 behind: a slow machine plays slower, it does not jump)
-            budget = min(budget + elapsed * float(speed.value) / sim.dt_s, 5.0)
+            budget = min(budget + elapsed * float(speed.value) / live.dt_s, 5.0)
             while budget >= 1.0:
                 budget -= 1.0
-                with lock:
-                    targets = student.act({"proprio": sim.proprio_obs(), "text_emb": state["emb"]})
-                    sim.step(np.asarray(targets, np.float64))
-                    state["t"] += sim.dt_s
-                    shown = state["ghost"].at(0, state["t"] - state["start_s"], sim.qpos[0])
-            robot.pose(sim.qpos[0])
+                live.step()
+            robot.pose(live.robot_qpos())
+            shown = live.ghost_qpos()
             if shown is not None:
-                ghost_nodes.pose(shown[0])
-            metrics_md.content = _metrics_md({"t": f"{state['t']:.2f} s", "command": state["text"],
-                                              "base height": f"{sim.qpos[0, 2]:.3f} m",
-                                              "pelvis speed": f"{np.linalg.norm(sim.qvel[0, :2]):.2f} m/s"})
+                ghost_nodes.pose(shown)
+            metrics_md.content = _metrics_md(live.status())
     finally:
         server.stop()
-        sim.close()
-    return {"policy": str(path), "url": f"http://{host}:{port}", "simulated_s": state["t"]}
+        live.close()
+    return {"policy": str(live.path), "url": f"http://{host}:{port}", "simulated_s": live.time_s}
 
 
 __all__ = ["SPEEDS", "ROBOT_RGB", "check_port_free", "RobotNodes", "KeypointNodes", "view_rollout", "view_live"]
