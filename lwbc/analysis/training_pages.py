@@ -22,6 +22,14 @@ TEACHER_TARGETS = ("under the success rule, easy clips >= 95 %, hard clips >= 80
                    "paper motion quality >= 0.90")
 
 
+def motions_option(motions_id: str) -> str:
+    """The ``--motions`` option that rebuilds a library from its id (``builtin@2,bvh:cmu@capture2``
+    -> `` --motions builtin,bvh:…/cmu``); empty for the default built-in library."""
+    parts = [part.split("@", 1)[0] for part in motions_id.split(",") if part]
+    if not parts or parts == ["builtin"]:
+        return ""
+    return " --motions " + ",".join(f"bvh:…/{p[4:]}" if p.startswith("bvh:") else p for p in parts)
+
 def _stages(run: dict[str, Any]) -> list[dict[str, Any]]:
     """Consecutive training stages (a warm start begins a new one) with their settings and cost."""
     bounds = [0] + [int(p["iteration"]) for p in run["parents"]] + [run["iteration"]]
@@ -165,11 +173,15 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
     for name, run in loaded.items():
         cfg = run["config"]
         flags = " --no-relative-tracking" if not cfg["relative_tracking"] else ""
+        motions = motions_option(run.get("motions", ""))
         lines.append(f"lwbc train student --teacher teacher --arch {cfg['arch']} --encoder "
-                     f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']} --out runs/student-{name} "
+                     f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']}{motions} --out runs/student-{name} "
                      f"--iterations {run['iteration']} --envs {cfg['task']['num_envs']}{flags}")
     lines += ["```", "", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
               ""]
+    if any("bvh:" in str(run.get("motions", "")) for run in loaded.values()):
+        lines += ["(`bvh:…/NAME`: the folder of BVH clips with their manifest that the run was trained on; the "
+                  "library id the run records is in config.json.)", ""]
     if len(with_history) < len(loaded):
         lines += ["(Built from the student checkpoints: their training states, which hold the per-iteration "
                   "curves, are not kept; the final imitation loss is the one each checkpoint records.)", ""]

@@ -94,3 +94,11 @@ def test_students_page_from_checkpoints_when_the_runs_are_gone(tmp_path) -> None
                                  tmp_path / "rep")
     text = page.read_text()
     assert "| cvae | 800 |" in text and "not kept" in text and "loss_curves.png" not in text
+
+
+def test_the_students_training_command_names_the_library_it_was_trained_on() -> None:
+    """A page that says how a student was trained must name its motions; the built-in default needs none."""
+    from lwbc.analysis.training_pages import motions_option
+
+    assert motions_option("builtin@2") == "" and motions_option("") == ""
+    assert motions_option("builtin@2,bvh:cmu@capture2") == " --motions builtin,bvh:…/cmu"
