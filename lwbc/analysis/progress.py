@@ -92,16 +92,38 @@ def snapshot_row(eval_dir: str | Path, history: list[dict], steps_per_iteration:
                                        if isinstance(v, dict) and "count" in v})}
 
 
+def _saved_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows an earlier ``progress.json`` kept (none when there is no such file)."""
+    if not path.is_file():
+        return []
+    try:
+        rows = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise LwbcError(f"{path}: not a progress file written by lwbc training-report ({err})") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) and "iteration" in r for r in rows):
+        raise LwbcError(f"{path}: not a progress file written by lwbc training-report (a list of rows)")
+    return rows
+
+
+def merge_progress_rows(saved: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The page's rows: those already on it (their evaluation folders need not exist any more) and the
+    new ones, a new row replacing a saved one of the same iteration and library; by iteration."""
+    keyed = {(int(r["iteration"]), str(r.get("motions", "?"))): r for r in saved}
+    keyed.update({(int(r["iteration"]), str(r.get("motions", "?"))): r for r in new})
+    return sorted(keyed.values(), key=lambda r: (int(r["iteration"]), str(r.get("motions", "?"))))
+
+
 def write_progress_page(run_dir: str | Path, eval_dirs: list[str], out_dir: str | Path) -> Path:
-    """``progress.md`` and ``progress_curve.png`` in ``out_dir``."""
+    """``progress.md`` and ``progress_curve.png`` in ``out_dir``; the rows of an earlier page there
+    (its ``progress.json``) are kept, so snapshots evaluated in earlier sessions stay on it."""
     run = read_run(run_dir)
     config = run["config"]
     steps_per_iteration = int(config["num_steps_per_env"]) * int(config["task"]["num_envs"])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plot_progress_curve(run["history"], out / "progress_curve.png")
-    rows = sorted((snapshot_row(d, run["history"], steps_per_iteration) for d in eval_dirs),
-                  key=lambda r: r["iteration"])
+    rows = merge_progress_rows(_saved_rows(out / "progress.json"),
+                               [snapshot_row(d, run["history"], steps_per_iteration) for d in eval_dirs])
     last = run["history"][-1]
     lines = [f"# Teacher run in progress: {Path(run_dir).name}", "",
              f"- preset `{config['task'].get('preset', 'paper')}`, {config['task']['num_envs']} worlds x "

@@ -49,3 +49,16 @@ def test_progress_rows_follow_the_snapshots_iterations_and_cpu_time(tiny_clips, 
     trainer2.close()
     with pytest.raises(LwbcError, match="not from this run"):
         write_progress_page(tmp_path / "short", [_eval_folder(tmp_path, "c", late, 0.5)], tmp_path / "rep2")
+
+
+def test_rows_of_an_earlier_page_stay_and_a_re_evaluation_replaces_its_row() -> None:
+    """Evaluation folders of earlier sessions are gone; their rows must not be: saved rows stay, a new
+    evaluation of the same iteration on the same library replaces its row, another library adds one."""
+    from lwbc.analysis.progress import merge_progress_rows
+
+    saved = [{"iteration": 300, "motions": "a.npz", "success": 0.2}, {"iteration": 100, "motions": "a.npz",
+                                                                      "success": 0.1}]
+    new = [{"iteration": 300, "motions": "a.npz", "success": 0.3}, {"iteration": 300, "motions": "b", "success": 0.4}]
+    rows = merge_progress_rows(saved, new)
+    assert [(r["iteration"], r["motions"], r["success"]) for r in rows] == [(100, "a.npz", 0.1), (300, "a.npz", 0.3),
+                                                                          (300, "b", 0.4)]
