@@ -169,7 +169,7 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
             mse, err, hours = f"{cfg.get('final_imitation_loss', float('nan')):.4f}", "n/a", "n/a"
         lines.append(f"| {name} | {run['iteration']} | {steps:,} | {hours} | "
                      f"{cfg['preset']} | {runs_encoder(run)} | {cfg['relative_tracking']} | {mse} | {err} |")
-    lines += ["", "Each was trained with (same budget for both)", "", "```bash"]
+    lines += ["", "Each was trained with (the same budget for every student)", "", "```bash"]
     for name, run in loaded.items():
         cfg = run["config"]
         flags = " --no-relative-tracking" if not cfg["relative_tracking"] else ""
