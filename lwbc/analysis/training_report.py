@@ -124,7 +124,8 @@ def plot_student_curves(runs: dict[str, list[dict]], png: str | Path, smooth: in
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     axes[0, 0].set_yscale("log")
-    axes[0, 0].legend()
+    if axes[0, 0].get_legend_handles_labels()[0]:  # students read from checkpoints alone draw no curve
+        axes[0, 0].legend()
     for ax in axes[1]:
         ax.set_xlabel("DAgger iteration")
     return _save(fig, png)
