@@ -12,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="run an evaluation suite for one or more policies")
     p.add_argument("suite", help="suite file, or a shipped suite name (paper, smoke, tracking)")
     p.add_argument("--policy", action="append", required=True,
-                   help="checkpoint, .onnx export, shipped name, or test:reference / test:home (repeatable)")
+                   help="checkpoint, .onnx export, shipped name (teacher, cvae, mlp), or a test controller: "
+                        "test:reference / test:stand / test:kinematic / test:home (repeatable)")
     p.add_argument("--motions", default="builtin", help="motion library file, or 'builtin'")
     p.add_argument("--out", default=None, help="result folder (default: eval/<suite name>)")
     p.add_argument("--commands", default=None, help="text commands file (one per line) for a commands suite")
