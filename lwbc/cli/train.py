@@ -53,6 +53,11 @@ def _register_student(tsub: argparse._SubParsersAction) -> None:
     st.add_argument("--out", required=True, help="run folder (TensorBoard logs, checkpoints, <arch>.pt)")
     st.add_argument("--iterations", type=int, default=1000, help="total DAgger iterations of the run")
     st.add_argument("--no-relative-tracking", action="store_true", help="track absolute positions (No-Rel ablation)")
+    st.add_argument("--beta-start", type=float, default=None,
+                    help="DAgger mixture: probability that the teacher acts in a world at a step at the start "
+                         "(default 0: the student acts from the first iteration)")
+    st.add_argument("--beta-iterations", type=int, default=None,
+                    help="iterations over which --beta-start decays linearly to 0")
     st.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     st.add_argument("--envs", type=int, default=64, help="parallel worlds")
     st.add_argument("--seed", type=int, default=0, help="random seed")
@@ -79,7 +84,10 @@ def _train_student(args: argparse.Namespace) -> int:
                              motions=args.motions, out=args.out, iterations=args.iterations,
                              relative_tracking=not args.no_relative_tracking, resume=args.resume,
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
-                             no_randomization=args.no_randomization, as_json=args.json)
+                             no_randomization=args.no_randomization, as_json=args.json,
+                             **{name: value for name, value in (("beta_start", args.beta_start),
+                                                                ("beta_iterations", args.beta_iterations))
+                                if value is not None})
 
 
 def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,

@@ -223,3 +223,23 @@ def test_run_train_student_writes_a_student_and_resumes(tiny_clips, teacher_ckpt
         run_train_student(iterations=2, **kw)
     assert run_train_student(iterations=2, resume=True, **kw) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["iterations"] == 2
+
+
+def test_the_dagger_mixture_is_set_from_the_command_line(monkeypatch, capsys) -> None:
+    """--beta-start / --beta-iterations reach the trainer's configuration; a probability outside
+    [0, 1] is one line and exit status 2, before anything is trained."""
+    import lwbc.cli.train as cli_train
+    from lwbc.cli import main
+
+    seen: dict = {}
+    monkeypatch.setattr(cli_train, "run_train_student", lambda **kw: seen.update(kw) or 0)
+    assert main(["train", "student", "--teacher", "teacher", "--out", "x", "--beta-start", "1",
+                 "--beta-iterations", "200"]) == 0
+    assert seen["beta_start"] == 1.0 and seen["beta_iterations"] == 200
+    seen.clear()
+    assert main(["train", "student", "--teacher", "teacher", "--out", "x"]) == 0
+    assert "beta_start" not in seen and "beta_iterations" not in seen
+    from lwbc.train.student_cfg import make_student_train_cfg
+
+    with pytest.raises(LwbcError, match="beta_start must be in"):
+        make_student_train_cfg(beta_start=1.5, beta_iterations=10)
