@@ -88,6 +88,13 @@ class StudentCfg:
     """MLP hidden widths."""
     activation: str = "elu"
     """Activation between layers (an rsl-rl activation name)."""
+    text_normalization: bool = False
+    """Standardise the text embedding per dimension (running mean / std of the captions trained
+    on) before it enters the network. An L2-normalised 384-d sentence embedding has components of
+    about 0.05 and paraphrase families share most of their direction (cosine 0.95 between "turns
+    to the left" and "turns to the right"), against 1,800 unit-scale history inputs: the command
+    is a whisper the network must learn to amplify. New students standardise it
+    (:func:`make_student_cfg`); checkpoints written before this key load as False."""
 
     def __post_init__(self) -> None:
         if self.arch not in STUDENT_ARCHS:
@@ -119,7 +126,8 @@ def make_student_cfg(arch: str, preset: str = "paper", text_dim: int = 384, **ov
         raise LwbcError(choices_message("student arch", arch, STUDENT_ARCHS))
     if preset not in PRESETS[arch]:
         raise LwbcError(choices_message("width preset", preset, PRESET_NAMES))
-    cfg = StudentCfg(arch=arch, preset=preset, text_dim=text_dim, **PRESETS[arch][preset])
+    cfg = StudentCfg(arch=arch, preset=preset, text_dim=text_dim, text_normalization=True,
+                     **PRESETS[arch][preset])
     if overrides:
         widths = {"encoder_hidden", "decoder_hidden", "latent_dim", "hidden"}
         tag = {"preset": "custom"} if widths & set(overrides) else {}
@@ -130,6 +138,20 @@ def make_student_cfg(arch: str, preset: str = "paper", text_dim: int = 384, **ov
 def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
     """KL(N(mu, diag(exp(logvar))) || N(0, I)) per sample, summed over the latent: shape (B,)."""
     return 0.5 * torch.sum(mu.square() + logvar.exp() - 1.0 - logvar, dim=-1)
+
+
+def make_text_normalizer(cfg: StudentCfg) -> nn.Module:
+    """The text embedding's standardiser (rsl-rl's running normaliser), or identity when off."""
+    return EmpiricalNormalization(cfg.text_dim) if cfg.text_normalization else nn.Identity()
+
+
+def update_normalizers(module: nn.Module, proprio: torch.Tensor, text_emb: torch.Tensor | None) -> None:
+    """Fold proprio vectors (..., obs_dim) and text embeddings (..., text_dim) into a student's
+    normalisers; the text one only when the student standardises text."""
+    cfg = module.cfg
+    module.obs_normalizer.update(proprio.reshape(-1, cfg.obs_dim))
+    if text_emb is not None and isinstance(module.text_normalizer, EmpiricalNormalization):
+        module.text_normalizer.update(text_emb.reshape(-1, cfg.text_dim))
 
 
 class CvaeStudent(nn.Module):
@@ -143,6 +165,7 @@ class CvaeStudent(nn.Module):
             raise LwbcError(f"CvaeStudent needs a cvae config, got arch {cfg.arch!r}")
         self.cfg = cfg
         self.obs_normalizer = EmpiricalNormalization(cfg.obs_dim)
+        self.text_normalizer = make_text_normalizer(cfg)
         enc_in = cfg.history_steps * cfg.obs_dim + cfg.text_dim
         *trunk, last = cfg.encoder_hidden
         self.encoder = (MLP(enc_in, last, list(trunk), cfg.activation, last_activation=cfg.activation)
@@ -155,7 +178,7 @@ class CvaeStudent(nn.Module):
 
     def _features(self, history: torch.Tensor, text_emb: torch.Tensor) -> torch.Tensor:
         h = self.obs_normalizer(history).flatten(1)
-        return self.encoder(torch.cat([h, text_emb], dim=-1))
+        return self.encoder(torch.cat([h, self.text_normalizer(text_emb)], dim=-1))
 
     def encode(self, history: torch.Tensor, text_emb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mu, logvar) of q(z | history, text), each (B, latent)."""
@@ -184,9 +207,10 @@ class CvaeStudent(nn.Module):
         z = mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)
         return self.decode(z, obs), mu, logvar
 
-    def update_normalization(self, proprio: torch.Tensor) -> None:
-        """Fold a batch of proprio vectors (..., 90) into the running mean / std (training mode only)."""
-        self.obs_normalizer.update(proprio.reshape(-1, self.cfg.obs_dim))
+    def update_normalization(self, proprio: torch.Tensor, text_emb: torch.Tensor | None = None) -> None:
+        """Fold a batch of proprio vectors (..., 90), and of the text embeddings acted on, into the
+        running means / stds (training mode only)."""
+        update_normalizers(self, proprio, text_emb)
 
 
 class MlpStudent(nn.Module):
@@ -200,6 +224,7 @@ class MlpStudent(nn.Module):
             raise LwbcError(f"MlpStudent needs an mlp config, got arch {cfg.arch!r}")
         self.cfg = cfg
         self.obs_normalizer = EmpiricalNormalization(cfg.obs_dim)
+        self.text_normalizer = make_text_normalizer(cfg)
         in_dim = (cfg.history_steps + 1) * cfg.obs_dim + cfg.text_dim
         self.mlp = MLP(in_dim, cfg.num_actions, list(cfg.hidden), cfg.activation)
 
@@ -207,11 +232,12 @@ class MlpStudent(nn.Module):
                 sample: bool = False) -> torch.Tensor:
         """Raw actions (B, 27); ``sample`` is accepted for interface parity and ignored."""
         h = self.obs_normalizer(history).flatten(1)
-        return self.mlp(torch.cat([h, text_emb, self.obs_normalizer(obs)], dim=-1))
+        return self.mlp(torch.cat([h, self.text_normalizer(text_emb), self.obs_normalizer(obs)], dim=-1))
 
-    def update_normalization(self, proprio: torch.Tensor) -> None:
-        """Fold a batch of proprio vectors (..., 90) into the running mean / std (training mode only)."""
-        self.obs_normalizer.update(proprio.reshape(-1, self.cfg.obs_dim))
+    def update_normalization(self, proprio: torch.Tensor, text_emb: torch.Tensor | None = None) -> None:
+        """Fold a batch of proprio vectors (..., 90), and of the text embeddings acted on, into the
+        running means / stds (training mode only)."""
+        update_normalizers(self, proprio, text_emb)
 
 
 def make_student(cfg: StudentCfg) -> CvaeStudent | MlpStudent:

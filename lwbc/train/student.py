@@ -213,7 +213,7 @@ class StudentTrainer:
         targets_s = self._offset + self._scale * raw_s.astype(np.float64)
         self.buffer.add(history=self.history.array, proprio=proprio, caption=self.world_caption.astype(np.int32),
                         teacher_action=((targets_t - self._offset) / self._scale).astype(np.float32))
-        self.student.update_normalization(torch.from_numpy(proprio))
+        self.student.update_normalization(torch.from_numpy(proprio), torch.from_numpy(text))
         applied = targets_s
         if beta > 0:
             applied = np.where((self.rng.random(task.num_envs) < beta)[:, None], targets_t, targets_s)
@@ -349,6 +349,10 @@ class StudentTrainer:
         saved = upgrade_config(json.loads(state["config_json"]), cfg_to_json(StudentTrainCfg()))
         if saved != cfg_to_json(self.cfg):
             raise LwbcError(f"{path}: was written with a different configuration; resume with the same options")
+        missing = sorted(set(self.student.state_dict()) - set(state["student"]))
+        if missing:
+            raise LwbcError(f"{path}: the saved student lacks {', '.join(missing[:3])} (written by an lwbc whose "
+                            "students did not standardise their text input); start a new run in another --out")
         self.student.load_state_dict(state["student"], strict=True)
         self.optimizer.load_state_dict(state["optimizer"])
         torch.set_rng_state(state["torch_rng"])
