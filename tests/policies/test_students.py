@@ -11,6 +11,7 @@ from lwbc.policies.checkpoint import make_contract, make_meta
 from lwbc.policies.students import (
     CvaeStudent,
     HistoryBuffer,
+    StudentCfg,
     StudentPolicy,
     kl_divergence,
     make_student,
@@ -107,6 +108,33 @@ def test_normaliser_is_applied_inside_the_module() -> None:
         after = net(history, text, obs)
     assert net.obs_normalizer.count.item() == 4 * 21 and not torch.allclose(before, after)
     assert "obs_normalizer._mean" in net.state_dict()
+
+
+@pytest.mark.parametrize("arch", ["cvae", "mlp"])
+def test_text_is_standardised_by_the_captions_statistics(arch: str) -> None:
+    """Two commands that share 95 % of their embedding must reach the network as different inputs:
+    after fitting on a family of captions, each dimension enters at unit scale around the family's mean."""
+    torch.manual_seed(0)
+    net = make_student(make_student_cfg(arch, "compact", D)).train()
+    common = torch.nn.functional.normalize(torch.randn(D), dim=0)
+    texts = torch.nn.functional.normalize(common + 0.05 * torch.randn(64, D), dim=-1)  # near-identical captions
+    net.update_normalization(torch.randn(64, 90), texts)
+    net.eval()
+    standardised = net.text_normalizer(texts)
+    assert standardised.mean(0).abs().max() < 1e-4
+    assert torch.allclose(standardised.std(0, unbiased=False), torch.ones(D), atol=0.35)  # eps 0.01 on std ~0.05
+    assert (standardised[0] - standardised[1]).norm() > 10 * (texts[0] - texts[1]).norm()
+    assert "text_normalizer._mean" in net.state_dict()
+
+
+def test_a_student_written_before_text_standardisation_loads_without_it() -> None:
+    """An arch dict without the key is an older checkpoint's: the text enters as it is."""
+    cfg = make_student_cfg("cvae", "compact", D)
+    assert cfg.text_normalization
+    old = {k: v for k, v in cfg.to_dict().items() if k != "text_normalization"}
+    net = make_student(StudentCfg.from_dict(old))
+    assert isinstance(net.text_normalizer, torch.nn.Identity)
+    assert not any(k.startswith("text_normalizer") for k in net.state_dict())
 
 
 @pytest.mark.parametrize(("arch", "preset", "expected"), [

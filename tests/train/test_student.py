@@ -142,6 +142,18 @@ def test_captions_come_from_the_worlds_clip_and_are_redrawn_at_resets(captioned_
     tr.close()
 
 
+def test_the_text_standardiser_is_fitted_on_the_commands_the_worlds_act_on(captioned_clips, teacher_ckpt,
+                                                                           tmp_path) -> None:
+    """Every collected step folds each world's caption embedding into the student's text statistics."""
+    tr = _trainer(captioned_clips, teacher_ckpt, tmp_path)
+    commanded = tr.text_table[tr.world_caption]
+    tr.collect_step()
+    norm = tr.student.text_normalizer
+    assert norm.count.item() == tr.task.num_envs
+    assert np.allclose(norm.mean.numpy(), commanded.mean(0), atol=1e-6)
+    tr.close()
+
+
 def test_resume_continues_bit_for_bit(captioned_clips, teacher_ckpt, tmp_path) -> None:
     """2 + 2 iterations from a training state give exactly the weights of 4 in one go."""
     # 40 steps per iteration: worlds reset (new clips, captions, histories) before the state is saved
