@@ -58,6 +58,12 @@ def _register_student(tsub: argparse._SubParsersAction) -> None:
                          "(default 0: the student acts from the first iteration)")
     st.add_argument("--beta-iterations", type=int, default=None,
                     help="iterations over which --beta-start decays linearly to 0")
+    st.add_argument("--buffer-rows", type=int, default=None,
+                    help="rows of the DAgger experience buffer (default 16384; the paper 524288)")
+    st.add_argument("--updates-per-iteration", type=int, default=None,
+                    help="gradient steps per iteration on random batches of the buffer (default: one pass over it)")
+    st.add_argument("--learning-rate", type=float, default=None, help="Adam step size (default 3e-4)")
+    st.add_argument("--kl-weight", type=float, default=None, help="weight of the CVAE's KL term (default 1e-3)")
     st.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     st.add_argument("--envs", type=int, default=64, help="parallel worlds")
     st.add_argument("--seed", type=int, default=0, help="random seed")
@@ -86,7 +92,11 @@ def _train_student(args: argparse.Namespace) -> int:
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
                              **{name: value for name, value in (("beta_start", args.beta_start),
-                                                                ("beta_iterations", args.beta_iterations))
+                                                                ("beta_iterations", args.beta_iterations),
+                                                                ("buffer_capacity", args.buffer_rows),
+                                                                ("updates_per_iteration", args.updates_per_iteration),
+                                                                ("learning_rate", args.learning_rate),
+                                                                ("lambda_kl", args.kl_weight))
                                 if value is not None})
 
 

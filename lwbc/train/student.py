@@ -20,8 +20,8 @@ One iteration follows the paper's five steps:
    compared in the students' raw (normalised) action space, where 1 unit = ``action_scale``
    (0.25 rad) from home: the network's own output scale, so the loss does not depend on the
    contract's scale; ``action_err_rad`` reports the same error in radians.
-5. **Update.** One epoch over the buffer's current contents per iteration, Adam, gradient
-   clipping; then collection continues with the updated student. The paper uses batches of
+5. **Update.** One epoch over the buffer's current contents per iteration (or
+   ``updates_per_iteration`` random batches of it), Adam, gradient clipping; then collection continues with the updated student. The paper uses batches of
    1024 x 64 at a learning rate of 1e-5 for 10k iterations on 1024 worlds; the CPU defaults
    (``make_student_train_cfg``) use batches of 1024 and 3e-4, since a CPU run makes far fewer,
    much smaller updates. The proprio normaliser (inside the network) is fitted on every
@@ -259,8 +259,12 @@ class StudentTrainer:
         beta = self.beta()
         steps = [self.collect_step(beta) for _ in range(self.cfg.steps_per_iteration)]
         t_collect = time.time() - t0
-        updates = [self.update_on_batch(b) for _ in range(self.cfg.epochs_per_iteration)
-                   for b in self.buffer.epoch(self.cfg.batch_size, self.rng)]
+        if self.cfg.updates_per_iteration:
+            updates = [self.update_on_batch(self.buffer.sample(self.cfg.batch_size, self.rng))
+                       for _ in range(self.cfg.updates_per_iteration)]
+        else:
+            updates = [self.update_on_batch(b) for _ in range(self.cfg.epochs_per_iteration)
+                       for b in self.buffer.epoch(self.cfg.batch_size, self.rng)]
         t_learn = time.time() - t0 - t_collect
         self.iteration += 1
         samples = self.cfg.steps_per_iteration * self.task.num_envs

@@ -41,6 +41,10 @@ class StudentTrainCfg:
     learning_rate: float = 3e-4
     """Adam step size (paper: 1e-5 at its 64x larger batches)."""
     epochs_per_iteration: int = 1
+    updates_per_iteration: int = 0
+    """When > 0, this many gradient steps per iteration on batches drawn at random from the whole
+    buffer, instead of ``epochs_per_iteration`` passes over it: a large buffer (more diverse data)
+    then costs no more learning time per iteration."""
     lambda_kl: float = 1e-3
     """Weight of the KL term (CVAE only)."""
     max_grad_norm: float = 1.0
@@ -64,6 +68,8 @@ class StudentTrainCfg:
             raise LwbcError(choices_message("student arch", self.arch, STUDENT_ARCHS))
         if self.preset not in PRESET_NAMES:
             raise LwbcError(choices_message("width preset", self.preset, PRESET_NAMES))
+        if self.updates_per_iteration < 0:
+            raise LwbcError(f"updates_per_iteration must be >= 0, got {self.updates_per_iteration}")
         for name in ("steps_per_iteration", "buffer_capacity", "batch_size", "epochs_per_iteration",
                      "save_interval", "keep_checkpoints"):
             if getattr(self, name) < 1:

@@ -255,3 +255,29 @@ def test_the_dagger_mixture_is_set_from_the_command_line(monkeypatch, capsys) ->
 
     with pytest.raises(LwbcError, match="beta_start must be in"):
         make_student_train_cfg(beta_start=1.5, beta_iterations=10)
+
+
+def test_buffer_updates_learning_rate_and_kl_weight_are_set_from_the_command_line(monkeypatch) -> None:
+    """--buffer-rows / --updates-per-iteration / --learning-rate / --kl-weight reach the configuration."""
+    import lwbc.cli.train as cli_train
+    from lwbc.cli import main
+
+    seen: dict = {}
+    monkeypatch.setattr(cli_train, "run_train_student", lambda **kw: seen.update(kw) or 0)
+    assert main(["train", "student", "--teacher", "teacher", "--out", "x", "--buffer-rows", "65536",
+                 "--updates-per-iteration", "16", "--learning-rate", "1e-4", "--kl-weight", "0.01"]) == 0
+    assert (seen["buffer_capacity"], seen["updates_per_iteration"]) == (65536, 16)
+    assert (seen["learning_rate"], seen["lambda_kl"]) == (1e-4, 0.01)
+
+
+def test_a_fixed_number_of_updates_draws_batches_from_the_whole_buffer(tiny_clips, teacher_ckpt, tmp_path) -> None:
+    """With updates_per_iteration the learning cost of an iteration does not grow with the buffer."""
+    tr = _trainer(tiny_clips, teacher_ckpt, tmp_path, buffer_capacity=96, batch_size=8, updates_per_iteration=3)
+    for _ in range(2):
+        row = tr.iterate()
+    assert row["updates"] == 3.0 and len(tr.buffer) == 64
+    tr.close()
+    epoch = _trainer(tiny_clips, teacher_ckpt, tmp_path / "epoch", buffer_capacity=96, batch_size=8)
+    epoch.iterate()
+    assert epoch.iterate()["updates"] == 8.0  # one pass: 64 rows / 8
+    epoch.close()
