@@ -14,6 +14,7 @@ from lwbc.analysis.training_report import (
     comparison_table, compute_time_s, per_clip_success, plot_learning_curve, plot_student_curves, read_run,
     read_summary, tracking_table, window_means,
 )
+from lwbc.analysis.progress import cpu_hours
 from lwbc.errors import LwbcError
 
 PPO_KEYS = ("learning_rate", "num_learning_epochs", "num_mini_batches", "entropy_coef", "lambda_sym",
@@ -155,7 +156,7 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
     (out / "config.json").write_text(json.dumps({name: run["config"] for name, run in loaded.items()}, indent=2)
                                      + "\n")
     lines = ["# Students: DAgger distillation of the teacher into text-conditioned CVAE and MLP policies", "",
-             "| student | iterations | env steps | compute (h) | preset | encoder | relative tracking | "
+             "| student | iterations | env steps | CPU-hours | preset | encoder | relative tracking | "
              "final imitation loss | final RMS action error (rad) |", "|---" * 9 + "|"]
     for name, run in loaded.items():
         cfg, hist = run["config"], run["history"]
@@ -164,7 +165,7 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
         if last:
             mse = f"{sum(h['action_mse'] for h in last) / len(last):.4f}"
             err = f"{sum(h['action_err_rad'] for h in last) / len(last):.4f}"
-            hours = f"{compute_time_s(hist) / 3600:.2f}"
+            hours = f"{cpu_hours(hist)[-1]:.2f}"
         else:  # from the checkpoint alone: its recorded final loss; the curve is not kept there
             mse, err, hours = f"{cfg.get('final_imitation_loss', float('nan')):.4f}", "n/a", "n/a"
         lines.append(f"| {name} | {run['iteration']} | {steps:,} | {hours} | "
@@ -177,8 +178,9 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
         lines.append(f"lwbc train student --teacher teacher --arch {cfg['arch']} --encoder "
                      f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']}{motions} --out runs/student-{name} "
                      f"--iterations {run['iteration']} --envs {cfg['task']['num_envs']}{flags}")
-    lines += ["```", "", "Final values are means over the last 20 iterations. Configuration: [config.json](config.json).",
-              ""]
+    lines += ["```", "", "Final values are means over the last 20 iterations. CPU-hours: CPU time of the training "
+              "process, all its threads (runs that predate this record count their wall-clock collect + learn time). "
+              "Configuration: [config.json](config.json).", ""]
     if any("bvh:" in str(run.get("motions", "")) for run in loaded.values()):
         lines += ["(`bvh:…/NAME`: the folder of BVH clips with their manifest that the run was trained on; the "
                   "library id the run records is in config.json.)", ""]

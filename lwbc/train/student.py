@@ -255,7 +255,7 @@ class StudentTrainer:
 
     def iterate(self) -> dict[str, float]:
         """One DAgger iteration: collect, then one epoch of updates; returns its log row."""
-        t0 = time.time()
+        t0, cpu0 = time.time(), time.process_time()
         beta = self.beta()
         steps = [self.collect_step(beta) for _ in range(self.cfg.steps_per_iteration)]
         t_collect = time.time() - t0
@@ -268,8 +268,11 @@ class StudentTrainer:
         t_learn = time.time() - t0 - t_collect
         self.iteration += 1
         samples = self.cfg.steps_per_iteration * self.task.num_envs
+        # every thread of this process (simulator pool included), summed over resumes
+        cpu_total = float(self.log_history[-1].get("cpu_s_total", 0.0)) if self.log_history else 0.0
         row = {"iteration": float(self.iteration), "steps_per_s": samples / max(t_collect + t_learn, 1e-9),
-               "collect_s": t_collect, "learn_s": t_learn, "updates": float(len(updates)), "beta": beta,
+               "collect_s": t_collect, "learn_s": t_learn, "cpu_s_total": cpu_total + time.process_time() - cpu0,
+               "updates": float(len(updates)), "beta": beta,
                "buffer_rows": float(len(self.buffer)), "curriculum_level": float(self.task.level)}
         for key in ("loss", "action_mse", "kl"):
             row[key] = float(np.mean([u[key] for u in updates]))

@@ -72,6 +72,7 @@ def test_students_page_compares_teacher_and_students(tiny_clips, tmp_path) -> No
     page = write_students_report(runs, _summary(tmp_path, ["teacher", "cvae", "mlp"]), tmp_path / "rep")
     text = page.read_text()
     assert "| cvae | 2 |" in text and "| mlp | 2 |" in text and "| teacher |" in text
+    assert "| CPU-hours |" in text and "compute (h)" not in text
     assert (tmp_path / "rep" / "loss_curves.png").is_file()
     (tmp_path / "other").mkdir()
     only_teacher = _summary(tmp_path / "other", ["teacher"])

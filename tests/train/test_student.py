@@ -173,6 +173,8 @@ def test_resume_continues_bit_for_bit(captioned_clips, teacher_ckpt, tmp_path) -
     for key, value in c.student.state_dict().items():
         assert torch.equal(value, weights[key]), key
     assert len(c.log_history) == 4 and (tmp_path / "b" / "tb").is_dir()
+    cpu = [row["cpu_s_total"] for row in c.log_history]  # CPU time adds up across the resume
+    assert all(later > earlier for earlier, later in zip(cpu, cpu[1:])) and cpu[0] > 0
     c.close()
 
 
