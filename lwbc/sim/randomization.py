@@ -144,6 +144,22 @@ def make_randomization_cfg(enabled: bool = True, scale: float = 1.0,
     return replace(base, **{**scaled, **overrides})  # type: ignore[arg-type]
 
 
+def randomization_cfg_from_dict(data: dict, source: str = "randomisation") -> RandomizationCfg:
+    """Inverse of the configuration's JSON form (``dataclasses.asdict``, terms as a list), as
+    training configurations and checkpoints store it; an unknown field is named with the valid ones."""
+    valid = [f.name for f in fields(RandomizationCfg)]
+    bad = sorted(set(data) - set(valid))
+    if bad:
+        raise LwbcError(f"{source}: " + choices_message("randomisation field", bad[0], valid))
+    kw: dict[str, object] = {}
+    for f in fields(RandomizationCfg):
+        if f.name in data:
+            value = data[f.name]
+            kw[f.name] = (frozenset(value) if f.name == "terms" else
+                          tuple(float(x) for x in value) if f.type == "Range" else float(value))
+    return RandomizationCfg(**kw)  # type: ignore[arg-type]
+
+
 def restitution_to_damping_ratio(restitution: np.ndarray | float) -> np.ndarray:
     """Damping ratio of a linear spring-damper whose bounce has coefficient of restitution ``e``."""
     e = np.asarray(restitution, dtype=np.float64)

@@ -11,8 +11,15 @@ from lwbc.text.encoders import TEXT_ENCODER_NAMES
 
 def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
     """The residual scale (rad, first joint) the teacher checkpoint was trained with, and the task
-    settings its contract fixes (robot gains, observation set, per-joint scales)."""
+    settings its contract fixes (robot gains, observation set, per-joint scales), plus the domain
+    randomisation and pushes it was trained under when its checkpoint records them.
+
+    The student is distilled under the teacher's own randomisation: the tracker teacher learnt
+    under pushes every 1-3 s (and the tracking suite pushes every 1-2 s), while the paper's
+    default of one push every 10-15 s pushed a DAgger world about once per eight of the
+    teacher's, so the student hardly ever saw the teacher recover from one."""
     from lwbc.policies.checkpoint import contract_of, read_checkpoint
+    from lwbc.sim.randomization import randomization_cfg_from_dict
     from lwbc.tasks.tracking import task_overrides_for_contract
 
     meta, _ = read_checkpoint(teacher)
@@ -24,6 +31,10 @@ def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
         overrides.pop("action_scale_per_joint", None)  # uniform: the paper-era checkpoints and configs
     if overrides.get("observation") == "paper":
         overrides.pop("observation")
+    trained_under = meta.get("train_config", {}).get("task", {}).get("randomization")
+    if trained_under:
+        overrides["randomization"] = randomization_cfg_from_dict(
+            trained_under, f"{meta['source']}: train_config task randomization")
     return float(meta["contract"]["action_scale"][0]), overrides
 
 
@@ -57,6 +68,8 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
 
     check_output_dir(out, "--out", inputs=[teacher, *motions.split(",")])
     scale, teacher_task = teacher_task_settings(teacher)
+    if no_randomization:
+        teacher_task.pop("randomization", None)
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)
     cfg = make_student_train_cfg(arch=arch, preset=preset, num_envs=num_envs, seed=seed,

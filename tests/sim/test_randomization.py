@@ -11,7 +11,8 @@ from lwbc.errors import LwbcError
 from lwbc.sim.batch import BatchedSim, make_sim_cfg
 from lwbc.sim.layout import PRIVILEGED_LAYOUT, offsets
 from lwbc.sim.randomization import (
-    PushScheduler, combined_friction, make_randomization_cfg, restitution_to_damping_ratio,
+    PushScheduler, combined_friction, make_randomization_cfg, randomization_cfg_from_dict,
+    restitution_to_damping_ratio,
 )
 
 N = 16
@@ -259,3 +260,17 @@ def test_teleport_sets_the_state_without_reset_draws() -> None:
         sim.teleport([0, 1], qpos, qvel)
         assert np.array_equal(sim.qpos, qpos) and np.all(sim.qvel == 0.0)
         assert np.allclose(sim.keypoint_pos_w[..., 0] - keypoint_before[..., 0], 1.5, atol=1e-9)
+
+
+def test_a_configuration_reads_back_from_its_json_form() -> None:
+    """What a checkpoint stores (asdict, terms as a sorted list) gives the same configuration; an
+    unknown field is named with the valid ones."""
+    import dataclasses
+    import json
+
+    cfg = make_randomization_cfg(push_interval_s=(1.0, 3.0), default_joint_pos_offset_rad=(-0.01, 0.01),
+                                 disable=("armature",))
+    stored = json.loads(json.dumps({**dataclasses.asdict(cfg), "terms": sorted(cfg.terms)}))
+    assert randomization_cfg_from_dict(stored) == cfg
+    with pytest.raises(LwbcError, match="push_interval_s"):
+        randomization_cfg_from_dict({**stored, "push_every_s": 2.0}, "teacher.pt")

@@ -158,12 +158,17 @@ def test_students_distil_a_tracker_teacher_on_its_robot_and_observation(tiny_cli
     trainer.close()
     scale, teacher_task = teacher_task_settings(teacher)
     assert teacher_task["observation"] == "tracker" and teacher_task["leg_natural_freq_hz"] == 10.0
+    # distilled under the pushes and offsets the teacher learnt under, not the paper's one push per 10-15 s
+    assert teacher_task["randomization"] == cfg.task.randomization
+    assert teacher_task["randomization"].push_interval_s == (1.0, 3.0)
     clips = [dataclasses.replace(c, captions=("a robot moves",)) for c in tiny_clips]
     kw = dict(num_envs=4, steps_per_iteration=4, buffer_capacity=32, batch_size=8, torch_threads=1)
     student_cfg = make_student_train_cfg("mlp", "compact", action_scale_rad=scale, teacher_task=teacher_task, **kw)
     student = StudentTrainer(student_cfg, clips, teacher, make_text_encoder("hashing"), tmp_path / "s", "tiny")
     student.train(1, progress=False)
     assert student.contract.leg_natural_freq_hz == 10.0
+    assert student.task.cfg.randomization.push_interval_s == (1.0, 3.0)
+    assert student.task.cfg.randomization.default_joint_pos_offset_rad == (-0.01, 0.01)
     student.close()
     with pytest.raises(LwbcError, match="action scale|needs the task"):
         StudentTrainer(make_student_train_cfg("mlp", "compact", **kw), clips, teacher, make_text_encoder("hashing"),
