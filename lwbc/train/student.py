@@ -281,8 +281,11 @@ class StudentTrainer:
         self.log_history.append(row)
         return row
 
-    def train(self, iterations: int, progress: bool = True) -> list[dict[str, float]]:
-        """Run DAgger iterations up to ``iterations`` in total, saving every ``save_interval``."""
+    def train(self, iterations: int, progress: bool = True,
+              cpu_budget_s: float | None = None) -> list[dict[str, float]]:
+        """Run DAgger iterations up to ``iterations`` in total, saving every ``save_interval``;
+        ``cpu_budget_s`` stops earlier, after the iteration at which the run has used that much
+        CPU time in total (``cpu_s_total``, summed over resumes), and saves: A/B arms of equal CPU."""
         from torch.utils.tensorboard import SummaryWriter
 
         if self._writer is None:
@@ -298,8 +301,12 @@ class StudentTrainer:
                 log.info(f"it {self.iteration:5d}/{iterations}  {row['steps_per_s']:6.0f} steps/s  "
                          f"loss {row['loss']:.4f}  kl {row['kl']:.3f}  act_err {row['action_err_rad']:.3f} rad  "
                          f"keypoint {row['keypoint_tracking']:.3f}  beta {row['beta']:.2f}  ETA {eta_s / 60:6.1f} min")
-            if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations:
+            over_budget = cpu_budget_s is not None and row["cpu_s_total"] >= cpu_budget_s
+            if self.iteration % self.cfg.save_interval == 0 or self.iteration == iterations or over_budget:
                 self.save()
+            if over_budget:
+                log.info(f"CPU budget of {cpu_budget_s / 60:.1f} min reached at iteration {self.iteration}")
+                break
         self._writer.flush()
         return self.log_history
 

@@ -11,13 +11,12 @@ from lwbc.text.encoders import TEXT_ENCODER_NAMES
 
 def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
     """The residual scale (rad, first joint) the teacher checkpoint was trained with, and the task
-    settings its contract fixes (robot gains, observation set, per-joint scales), plus the domain
-    randomisation and pushes it was trained under when its checkpoint records them.
-
-    The student is distilled under the teacher's own randomisation: the tracker teacher learnt
-    under pushes every 1-3 s (and the tracking suite pushes every 1-2 s), while the paper's
-    default of one push every 10-15 s pushed a DAgger world about once per eight of the
-    teacher's, so the student hardly ever saw the teacher recover from one."""
+    settings its contract fixes (robot gains, observation set, per-joint scales), plus (key
+    ``randomization``) the domain randomisation and pushes it was trained under when its
+    checkpoint records them: the tracker teacher learnt under pushes every 1-3 s, the paper's
+    default pushes every 10-15 s. ``train_student`` uses that record only on request: in a pilot
+    (CVAE, 250 DAgger iterations, 2 seeds each) students distilled under the teacher's pushes
+    tracked no better under the tracking suite's pushes than those distilled under the paper's."""
     from lwbc.policies.checkpoint import contract_of, read_checkpoint
     from lwbc.sim.randomization import randomization_cfg_from_dict
     from lwbc.tasks.tracking import task_overrides_for_contract
@@ -41,12 +40,18 @@ def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
 def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: str, out: str,
                   iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
                   num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
+                  teacher_randomization: bool = False, cpu_minutes: float | None = None,
                   **overrides: Any) -> dict[str, Any]:
     """Train (or continue) a student by DAgger from ``teacher``; returns the run's result.
 
     Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
+    ``teacher_randomization`` distils under the randomisation and pushes the teacher was trained
+    under (its checkpoint's record) instead of the paper's; ``cpu_minutes`` stops the run once it
+    has used that much CPU time.
     """
+    if cpu_minutes is not None and not cpu_minutes > 0:
+        raise LwbcError(f"--cpu-minutes must be positive, got {cpu_minutes}")
     if encoder not in TEXT_ENCODER_NAMES:
         raise LwbcError(choices_message("text encoder", encoder, TEXT_ENCODER_NAMES))
     if encoder == "clip":  # missing weights are found before torch and the trainer load (seconds)
@@ -68,7 +73,7 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
 
     check_output_dir(out, "--out", inputs=[teacher, *motions.split(",")])
     scale, teacher_task = teacher_task_settings(teacher)
-    if no_randomization:
+    if no_randomization or not teacher_randomization:
         teacher_task.pop("randomization", None)
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)
@@ -77,10 +82,11 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
                                  relative_tracking=relative_tracking, save_interval=save_interval, **overrides)
     out_dir = Path(out)
     trainer = StudentTrainer(cfg, clips, teacher, text_encoder, out_dir, motions_id)
-    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / f"{arch}.pt")
+    history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / f"{arch}.pt",
+                                      cpu_budget_s=None if cpu_minutes is None else 60.0 * cpu_minutes)
     last = history[-1] if history else {}
     result = {"iterations": trainer.iteration, "checkpoint": str(ckpt), "arch": arch, "preset": preset,
               "text_encoder": text_encoder.id, "relative_tracking": relative_tracking,
               "loss": last.get("loss"), "kl": last.get("kl"), "action_err_rad": last.get("action_err_rad"),
-              "steps_per_s": last.get("steps_per_s")}
+              "steps_per_s": last.get("steps_per_s"), "cpu_s": last.get("cpu_s_total")}
     return result
