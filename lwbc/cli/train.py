@@ -39,6 +39,9 @@ def _register_teacher(tsub: argparse._SubParsersAction) -> None:
     t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 2 paper, 4 tracker)")
     t.add_argument("--torch-threads", type=int, help="threads for PPO's updates (default: every core; 1 is faster "
                    "when other work shares the cores)")
+    t.add_argument("--penalty-ramp-env-steps", type=float,
+                   help="env steps over which the effort and smoothness penalties rise from 10 %% to full weight "
+                        "(tracker default 2e7; 0: full from the start); with --init-from the steps already taken count")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(handler=_train_teacher)
 
@@ -87,7 +90,7 @@ def _train_teacher(args: argparse.Namespace) -> int:
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
                              init_from=args.init_from, ppo_overrides=overrides, preset=args.preset,
-                             cpu_minutes=args.cpu_minutes)
+                             cpu_minutes=args.cpu_minutes, penalty_ramp_env_steps=args.penalty_ramp_env_steps)
 
 
 def _train_student(args: argparse.Namespace) -> int:
@@ -109,14 +112,15 @@ def _train_student(args: argparse.Namespace) -> int:
 def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,
                       save_interval: int, no_randomization: bool = False, as_json: bool = False,
                       init_from: str | None = None, ppo_overrides: dict | None = None,
-                      preset: str = "paper", cpu_minutes: float | None = None) -> int:
+                      preset: str = "paper", cpu_minutes: float | None = None,
+                      penalty_ramp_env_steps: float | None = None) -> int:
     """Train the teacher (:func:`lwbc.train.run.train_teacher`) and print its result (rank 0 only)."""
     from lwbc.cli.output import emit
     from lwbc.train.run import train_teacher
 
     result = train_teacher(motions, out, iterations, resume, num_envs, seed, save_interval,
                            no_randomization=no_randomization, init_from=init_from, ppo_overrides=ppo_overrides,
-                           preset=preset, cpu_minutes=cpu_minutes)
+                           preset=preset, cpu_minutes=cpu_minutes, penalty_ramp_env_steps=penalty_ramp_env_steps)
     return 0 if result is None else emit(result, as_json)
 
 

@@ -176,12 +176,15 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
 def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,
                   save_interval: int, no_randomization: bool = False, init_from: str | None = None,
                   ppo_overrides: dict | None = None, preset: str = "paper",
-                  cpu_minutes: float | None = None) -> dict | None:
+                  cpu_minutes: float | None = None, penalty_ramp_env_steps: float | None = None) -> dict | None:
     """Train (or continue training) the PPO teacher; returns the run's result (None on the ranks
     other than 0 of a torchrun job, which report nothing).
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
-    num_mini_batches), typically together with ``init_from``."""
+    num_mini_batches), typically together with ``init_from``; ``penalty_ramp_env_steps`` the env
+    steps over which the regularisers rise from 10 % to full weight (0: full from the start)."""
+    if penalty_ramp_env_steps is not None and penalty_ramp_env_steps < 0:
+        raise LwbcError(f"--penalty-ramp-env-steps must be >= 0, got {penalty_ramp_env_steps}")
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
     for name, value in (ppo_overrides or {}).items():
@@ -204,7 +207,10 @@ def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_env
     clips, motions_id = resolve_motions(motions)
     cfg = make_teacher_train_cfg(num_envs=num_envs or (256 if preset == "tracker" else 64), seed=seed,
                                  randomize=not no_randomization, preset=preset,
-                                 save_interval=save_interval, iterations=iterations, **(ppo_overrides or {}))
+                                 save_interval=save_interval, iterations=iterations,
+                                 task_overrides=({} if penalty_ramp_env_steps is None else
+                                                 {"penalty_ramp_env_steps": float(penalty_ramp_env_steps)}),
+                                 **(ppo_overrides or {}))
     out_dir = Path(out)
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)
     history, ckpt = train_with_resume(trainer, resume, iterations, out_dir / "teacher.pt", init_from=init_from,

@@ -51,13 +51,14 @@ class TeacherTrainCfg:
 
 
 def make_teacher_train_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, preset: str = "paper",
-                           **overrides: object) -> TeacherTrainCfg:
+                           task_overrides: dict | None = None, **overrides: object) -> TeacherTrainCfg:
     """Teacher configuration for this CPU machine: the paper's MDP (``paper``) or the ``tracker``
     preset (its task, 8 steps per world and update, fixed learning rate 3e-4, 3 x 4 updates,
-    initial std 1.0 clamped to [0.05, 1.2], torch on one thread while collecting)."""
+    initial std 1.0 clamped to [0.05, 1.2], torch on one thread while collecting).
+    ``task_overrides`` replace fields of the preset's task (``TaskCfg``)."""
     if preset == "tracker" and num_envs == 64:
         num_envs = 256
-    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize, preset=preset)
+    task = make_task_cfg(num_envs=num_envs, seed=seed, randomize=randomize, preset=preset, **(task_overrides or {}))
     base: dict[str, object] = {}
     if preset == "tracker":
         base = dict(num_steps_per_env=8, init_noise_std=1.0, learning_rate=3e-4, schedule="fixed",

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
 
+from lwbc.errors import LwbcError
 from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
 from lwbc.train.vecenv import mirror_augmentation
 
@@ -150,3 +152,20 @@ def test_a_version_1_state_with_a_plain_json_log_still_resumes(tiny_clips, tmp_p
     b.train(3, progress=False)
     assert [row["iteration"] for row in b.history] == [1, 2, 3]
     b.close()
+
+
+def test_the_regularisers_phase_in_is_set_from_the_command_line(monkeypatch) -> None:
+    """--penalty-ramp-env-steps reaches the teacher's task (a huge ramp holds the penalties at 10 %);
+    a negative one is refused before anything loads."""
+    import lwbc.cli.train as cli_train
+    from lwbc.cli import main
+    from lwbc.train.run import train_teacher
+
+    seen: dict = {}
+    monkeypatch.setattr(cli_train, "run_train_teacher", lambda **kw: seen.update(kw) or 0)
+    assert main(["train", "teacher", "--out", "x", "--preset", "tracker", "--penalty-ramp-env-steps", "1e15"]) == 0
+    assert seen["penalty_ramp_env_steps"] == 1e15
+    cfg = make_teacher_train_cfg(preset="tracker", task_overrides={"penalty_ramp_env_steps": 1e15})
+    assert cfg.task.penalty_ramp_env_steps == 1e15 and cfg.task.preset == "tracker"
+    with pytest.raises(LwbcError, match="penalty-ramp-env-steps must be >= 0"):
+        train_teacher("builtin", "unused", 1, False, None, 0, 1, penalty_ramp_env_steps=-1.0)
