@@ -67,9 +67,9 @@ def _register_student(tsub: argparse._SubParsersAction) -> None:
                     help="gradient steps per iteration on random batches of the buffer (default: one pass over it)")
     st.add_argument("--learning-rate", type=float, default=None, help="Adam step size (default 3e-4)")
     st.add_argument("--kl-weight", type=float, default=None, help="weight of the CVAE's KL term (default 1e-3)")
-    st.add_argument("--teacher-randomization", action="store_true",
-                    help="distil under the randomisation and pushes the teacher was trained under (its checkpoint's "
-                         "record) instead of the paper's")
+    st.add_argument("--randomization", choices=("teacher", "paper"), default="teacher",
+                    help="domain randomisation and pushes of the distillation: the teacher's training record "
+                         "(default, as the paper does) or the paper's default (one push every 10-15 s)")
     st.add_argument("--cpu-minutes", type=float, default=None,
                     help="stop (and save) once the run has used this much CPU time (equal-CPU A/B arms)")
     st.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
@@ -99,7 +99,7 @@ def _train_student(args: argparse.Namespace) -> int:
                              relative_tracking=not args.no_relative_tracking, resume=args.resume,
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
-                             teacher_randomization=args.teacher_randomization, cpu_minutes=args.cpu_minutes,
+                             randomization=args.randomization, cpu_minutes=args.cpu_minutes,
                              **{name: value for name, value in (("beta_start", args.beta_start),
                                                                 ("beta_iterations", args.beta_iterations),
                                                                 ("buffer_capacity", args.buffer_rows),

@@ -8,15 +8,19 @@ from typing import Any
 from lwbc.errors import LwbcError, choices_message
 from lwbc.text.encoders import TEXT_ENCODER_NAMES
 
+STUDENT_RANDOMIZATIONS: tuple[str, ...] = ("teacher", "paper")
+"""Whose domain randomisation a student is distilled under: its teacher's training record, or the paper's default."""
+
 
 def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
     """The residual scale (rad, first joint) the teacher checkpoint was trained with, and the task
     settings its contract fixes (robot gains, observation set, per-joint scales), plus (key
     ``randomization``) the domain randomisation and pushes it was trained under when its
     checkpoint records them: the tracker teacher learnt under pushes every 1-3 s, the paper's
-    default pushes every 10-15 s. ``train_student`` uses that record only on request: in a pilot
-    (CVAE, 250 DAgger iterations, 2 seeds each) students distilled under the teacher's pushes
-    tracked no better under the tracking suite's pushes than those distilled under the paper's."""
+    default pushes every 10-15 s. The paper applies "the same domain randomization as the
+    teacher" to the student, and so does ``train_student`` unless asked for the paper's default
+    (a pilot, CVAE at 250 DAgger iterations with 2 seeds each, resolved no difference in tracking
+    success between the two; reports/students/ab.md)."""
     from lwbc.policies.checkpoint import contract_of, read_checkpoint
     from lwbc.sim.randomization import randomization_cfg_from_dict
     from lwbc.tasks.tracking import task_overrides_for_contract
@@ -40,16 +44,18 @@ def teacher_task_settings(teacher: str) -> tuple[float, dict[str, Any]]:
 def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: str, out: str,
                   iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
                   num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
-                  teacher_randomization: bool = False, cpu_minutes: float | None = None,
+                  randomization: str = "teacher", cpu_minutes: float | None = None,
                   **overrides: Any) -> dict[str, Any]:
     """Train (or continue) a student by DAgger from ``teacher``; returns the run's result.
 
     Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
-    ``teacher_randomization`` distils under the randomisation and pushes the teacher was trained
-    under (its checkpoint's record) instead of the paper's; ``cpu_minutes`` stops the run once it
-    has used that much CPU time.
+    ``randomization`` ``teacher`` distils under the randomisation and pushes the teacher was
+    trained under (its checkpoint's record; the paper's default when it records none), ``paper``
+    under the paper's default; ``cpu_minutes`` stops the run once it has used that much CPU time.
     """
+    if randomization not in STUDENT_RANDOMIZATIONS:
+        raise LwbcError(choices_message("student randomisation", randomization, STUDENT_RANDOMIZATIONS))
     if cpu_minutes is not None and not cpu_minutes > 0:
         raise LwbcError(f"--cpu-minutes must be positive, got {cpu_minutes}")
     if encoder not in TEXT_ENCODER_NAMES:
@@ -73,7 +79,7 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
 
     check_output_dir(out, "--out", inputs=[teacher, *motions.split(",")])
     scale, teacher_task = teacher_task_settings(teacher)
-    if no_randomization or not teacher_randomization:
+    if no_randomization or randomization == "paper":
         teacher_task.pop("randomization", None)
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)

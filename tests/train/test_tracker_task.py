@@ -175,10 +175,10 @@ def test_students_distil_a_tracker_teacher_on_its_robot_and_observation(tiny_cli
                        tmp_path / "s2", "tiny")
 
 
-def test_a_student_is_distilled_under_its_teachers_pushes_only_on_request(tiny_clips, tmp_path,
+def test_a_student_is_distilled_under_its_teachers_pushes_unless_asked_otherwise(tiny_clips, tmp_path,
                                                                           monkeypatch) -> None:
-    """``train_student`` keeps the paper's randomisation unless asked for the teacher's (pushes every
-    1-3 s for the tracker preset); a CPU budget stops the run early and still exports it."""
+    """``train_student`` distils under the teacher's randomisation (pushes every 1-3 s for the
+    tracker preset) unless asked for the paper's; a CPU budget stops the run early and still exports it."""
     import dataclasses
 
     import lwbc.train.run as run_module
@@ -194,13 +194,15 @@ def test_a_student_is_distilled_under_its_teachers_pushes_only_on_request(tiny_c
     kw = dict(teacher=teacher, arch="mlp", encoder="hashing", preset="compact", motions="tiny", num_envs=4,
               steps_per_iteration=4, buffer_capacity=32, batch_size=8, torch_threads=1)
     pushes = {}
-    for flag in (False, True):
+    for flag in ("paper", "teacher"):
         out = tmp_path / f"student_{flag}"
-        result = train_student(out=str(out), iterations=50, teacher_randomization=flag, cpu_minutes=1e-4, **kw)
+        result = train_student(out=str(out), iterations=50, randomization=flag, cpu_minutes=1e-4, **kw)
         assert result["iterations"] == 1 and result["cpu_s"] > 0  # the budget ends it after one iteration
         saved = json.loads(torch.load(out / "checkpoints" / "train_000001.pt", weights_only=True)["config_json"])
         pushes[flag] = tuple(saved["task"]["randomization"]["push_interval_s"])
-    assert pushes == {False: (10.0, 15.0), True: (1.0, 3.0)}
+    assert pushes == {"paper": (10.0, 15.0), "teacher": (1.0, 3.0)}
+    with pytest.raises(LwbcError, match="student randomisation"):
+        train_student(out=str(tmp_path / "bad"), iterations=1, randomization="none", **kw)
 
 
 def test_resume_on_an_empty_folder_and_init_from_a_policy_checkpoint_are_refused(tiny_clips, tmp_path) -> None:
