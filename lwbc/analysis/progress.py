@@ -107,10 +107,14 @@ def _saved_rows(path: Path) -> list[dict[str, Any]]:
 
 def merge_progress_rows(saved: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The page's rows: those already on it (their evaluation folders need not exist any more) and the
-    new ones, a new row replacing a saved one of the same iteration and library; by iteration."""
-    keyed = {(int(r["iteration"]), str(r.get("motions", "?"))): r for r in saved}
-    keyed.update({(int(r["iteration"]), str(r.get("motions", "?"))): r for r in new})
-    return sorted(keyed.values(), key=lambda r: (int(r["iteration"]), str(r.get("motions", "?"))))
+    new ones, a new row replacing a saved one of the same iteration, library and number of episodes
+    (an evaluation with more seeds per clip adds a row beside the smaller one); by iteration."""
+    def key(r: dict[str, Any]) -> tuple[int, str, int]:
+        return int(r["iteration"]), str(r.get("motions", "?")), int(r.get("episodes", 0))
+
+    keyed = {key(r): r for r in saved}
+    keyed.update({key(r): r for r in new})
+    return sorted(keyed.values(), key=key)
 
 
 def write_progress_page(run_dir: str | Path, eval_dirs: list[str], out_dir: str | Path) -> Path:

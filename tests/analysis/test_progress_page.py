@@ -62,3 +62,7 @@ def test_rows_of_an_earlier_page_stay_and_a_re_evaluation_replaces_its_row() -> 
     rows = merge_progress_rows(saved, new)
     assert [(r["iteration"], r["motions"], r["success"]) for r in rows] == [(100, "a.npz", 0.1), (300, "a.npz", 0.3),
                                                                           (300, "b", 0.4)]
+    more_seeds = [{"iteration": 300, "motions": "a.npz", "success": 0.25, "episodes": 216}]
+    rows = merge_progress_rows(rows, more_seeds)  # a larger evaluation sits beside the smaller one
+    assert [(r["iteration"], r["success"]) for r in rows if r["motions"] == "a.npz"] == [(100, 0.1), (300, 0.3),
+                                                                                      (300, 0.25)]
