@@ -18,6 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="result folder (default: eval/<suite name>)")
     p.add_argument("--commands", default=None, help="text commands file (one per line) for a commands suite")
     p.add_argument("--resume", action="store_true", help="keep the finished episodes in --out and run the rest")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="episodes per clip or command instead of the suite's (e.g. 6 for tighter CIs)")
     p.add_argument("--mjcf", default=None, help="evaluate on this external G1 MJCF (sim2sim; joints matched by name, "
                    "e.g. the variant from `lwbc export --mjcf`)")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
@@ -38,13 +40,13 @@ def write_report(out_dir: Path) -> dict[str, Any]:
 def _eval(args: argparse.Namespace) -> int:
     return run_eval(suite=args.suite, policies=args.policy, out=args.out, commands=args.commands,
                     motions=args.motions, resume=args.resume, as_json=args.json, finish=write_report,
-                    mjcf=args.mjcf, ray=args.ray, ray_workers=args.ray_workers)
+                    mjcf=args.mjcf, ray=args.ray, ray_workers=args.ray_workers, seeds=args.seeds)
 
 
 def run_eval(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
              motions: str = "builtin", resume: bool = False, as_json: bool = False, threads: int = 0,
              finish: Any = None, mjcf: str | None = None, ray: str | None = None,
-             ray_workers: int | None = None) -> int:
+             ray_workers: int | None = None, seeds: int | None = None) -> int:
     """Run the suite (:func:`lwbc.eval.evaluate.evaluate_suite`) and print its result: one JSON object
     with ``as_json``, else, for a person at a terminal, the headline table and where the rest is."""
     from lwbc.cli.output import print_json
@@ -52,7 +54,8 @@ def run_eval(suite: str, policies: list[str], out: str | None = None, commands: 
     from lwbc.eval.human import human_summary
 
     result, summary = evaluate_suite(suite, policies, out=out, commands=commands, motions=motions, resume=resume,
-                                     threads=threads, finish=finish, mjcf=mjcf, ray=ray, ray_workers=ray_workers)
+                                     threads=threads, finish=finish, mjcf=mjcf, ray=ray, ray_workers=ray_workers,
+                                     seeds=seeds)
     if as_json:
         print_json(result)
     else:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from collections.abc import Callable
 from typing import Any
@@ -233,7 +233,7 @@ class _RunPlan:
 
 
 def _check_run(suite: str, policies: list[str], out: str | None, commands: str | None, motions: str,
-               resume: bool, mjcf: str | None, ray: str | None) -> _RunPlan:
+               resume: bool, mjcf: str | None, ray: str | None, seeds: int | None = None) -> _RunPlan:
     """Every cheap check of a run, in the order a user's mistakes are reported (suite, policy paths,
     commands, Ray, outputs, clips), before any policy loads or any file is written."""
     from lwbc.eval.planning import plan_episodes
@@ -242,6 +242,10 @@ def _check_run(suite: str, policies: list[str], out: str | None, commands: str |
     from lwbc.train.run import resolve_motions
 
     cfg = load_suite(suite)
+    if seeds is not None:  # more episodes per clip without copying the suite file; recorded in summary.json
+        if seeds < 1:
+            raise LwbcError(f"--seeds must be at least 1, got {seeds}")
+        cfg = replace(cfg, episodes=replace(cfg.episodes, seeds=int(seeds)))
     if not policies:
         raise LwbcError("give at least one --policy (a checkpoint, an .onnx export, or test:reference / test:stand / "
                         "test:kinematic)")
@@ -280,7 +284,8 @@ def _check_run(suite: str, policies: list[str], out: str | None, commands: str |
 def evaluate_suite(suite: str, policies: list[str], out: str | None = None, commands: str | None = None,
                    motions: str = "builtin", resume: bool = False, threads: int = 0,
                    finish: Callable[[Path], dict[str, Any]] | None = None, mjcf: str | None = None,
-                   ray: str | None = None, ray_workers: int | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
+                   ray: str | None = None, ray_workers: int | None = None,
+                   seeds: int | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run ``suite`` for every ``--policy``, write the result folder; returns the headline result
     (what ``lwbc eval --json`` prints) and the summary written to ``summary.json``.
 
@@ -291,6 +296,8 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     ``mjcf`` evaluates every policy on that external G1 model instead of the built-in one (sim2sim,
     :mod:`lwbc.robot.external`); ``summary.json`` and the printed result name it under ``robot``.
 
+    ``seeds`` replaces the suite's seeds per item (episodes per clip or command).
+
     ``finish`` runs on the written folder before the result is returned (the command line builds
     ``report.md`` with it, a later stage than this one); what it returns joins the result.
 
@@ -298,7 +305,7 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     before any policy loads or any file is written."""
     from lwbc.eval.runner import run_suite
 
-    plan = _check_run(suite, policies, out, commands, motions, resume, mjcf, ray)
+    plan = _check_run(suite, policies, out, commands, motions, resume, mjcf, ray, seeds)
     cfg, robot, out_dir = plan.cfg, plan.robot, plan.out_dir
     loaded = [load_eval_policy(spec) for spec in policies]  # a student loads its text encoder: seconds
     _unique_names(loaded)
@@ -307,6 +314,8 @@ def evaluate_suite(suite: str, policies: list[str], out: str | None = None, comm
     identity = _run_identity(cfg, loaded, plan.motions_id, plan.command_list)
     if robot["mjcf"]:
         identity["robot_sha256"] = robot["sha256"]  # a resume must stay on the same model
+    if seeds is not None:
+        identity["seeds"] = cfg.episodes.seeds  # a resume must keep the episodes it planned
     run_file = out_dir / "run.json"
     if resume and run_file.is_file() and json.loads(run_file.read_text()) != identity:
         raise LwbcError(f"{out_dir} holds a different run (suite, policies, motions or commands differ); "

@@ -54,6 +54,23 @@ def test_result_folder_has_rows_and_summary(tmp_path, library_path, capsys) -> N
     assert set(result["policies"]["test:reference"]["per_item"]) == {"stand_wave", "sway"}
 
 
+def test_seeds_option_runs_more_episodes_per_clip_and_is_recorded(tmp_path, library_path, capsys) -> None:
+    """--seeds N replaces the suite's seeds: N episodes per clip (named as the suite's seeds would name
+    them, and more); summary.json records N; a resume with other seeds is refused; N < 1 is one clear error."""
+    suite = _suite(tmp_path)
+    result = _run(suite, ["test:reference"], tmp_path / "s3", library_path, capsys, seeds=3)
+    assert result["episodes"] == 2 * 3
+    summary = json.loads((tmp_path / "s3" / "summary.json").read_text())
+    assert summary["seeds"]["seeds"] == 3 and summary["suite"]["config"]["episodes"]["seeds"] == 3
+    _run(suite, ["test:reference"], tmp_path / "s2", library_path, capsys)
+    three, two = (pd.read_csv(tmp_path / d / "metrics.csv") for d in ("s3", "s2"))
+    assert set(two["episode"]) < set(three["episode"])
+    with pytest.raises(LwbcError, match="different run"):
+        run_eval(suite, ["test:reference"], out=str(tmp_path / "s3"), motions=str(library_path), resume=True, seeds=4)
+    with pytest.raises(LwbcError, match="--seeds must be at least 1"):
+        run_eval(suite, ["test:reference"], out=str(tmp_path / "s0"), motions=str(library_path), seeds=0)
+
+
 def test_same_suite_same_seeds_identical_metrics(tmp_path, library_path, teacher_ckpt, capsys) -> None:
     """Reproducibility under randomisation and pushes: two runs write the same numbers."""
     suite = _suite(tmp_path)
