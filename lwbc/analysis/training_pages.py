@@ -17,6 +17,10 @@ from lwbc.analysis.training_report import (
 from lwbc.analysis.progress import cpu_hours
 from lwbc.errors import LwbcError
 
+PAPER_PUSH_INTERVAL_S = (10.0, 15.0)
+"""The paper's push interval as a training configuration records it (``lwbc.sim.randomization``'s
+default; reports read saved files and do not import the simulator)."""
+
 PPO_KEYS = ("learning_rate", "num_learning_epochs", "num_mini_batches", "entropy_coef", "lambda_sym",
             "init_noise_std", "num_steps_per_env")
 TEACHER_TARGETS = ("under the success rule, easy clips >= 95 %, hard clips >= 80 %, the 13 CMU clips >= 80 %; "
@@ -174,6 +178,10 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
     for name, run in loaded.items():
         cfg = run["config"]
         flags = " --no-relative-tracking" if not cfg["relative_tracking"] else ""
+        flags += "" if cfg.get("text_normalization", False) else " --no-text-normalization"
+        pushes = cfg.get("task", {}).get("randomization", {}).get("push_interval_s")
+        if pushes is not None and [float(x) for x in pushes] == list(PAPER_PUSH_INTERVAL_S):
+            flags += " --randomization paper"
         motions = motions_option(run.get("motions", ""))
         lines.append(f"lwbc train student --teacher teacher --arch {cfg['arch']} --encoder "
                      f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']}{motions} --out runs/student-{name} "

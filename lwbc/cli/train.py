@@ -70,6 +70,9 @@ def _register_student(tsub: argparse._SubParsersAction) -> None:
     st.add_argument("--randomization", choices=("teacher", "paper"), default="teacher",
                     help="domain randomisation and pushes of the distillation: the teacher's training record "
                          "(default, as the paper does) or the paper's default (one push every 10-15 s)")
+    st.add_argument("--no-text-normalization", action="store_true",
+                    help="feed the text embedding to the network as the encoder gives it (how students were "
+                         "trained before its standardisation existed)")
     st.add_argument("--cpu-minutes", type=float, default=None,
                     help="stop (and save) once the run has used this much CPU time (equal-CPU A/B arms)")
     st.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
@@ -105,7 +108,9 @@ def _train_student(args: argparse.Namespace) -> int:
                                                                 ("buffer_capacity", args.buffer_rows),
                                                                 ("updates_per_iteration", args.updates_per_iteration),
                                                                 ("learning_rate", args.learning_rate),
-                                                                ("lambda_kl", args.kl_weight))
+                                                                ("lambda_kl", args.kl_weight),
+                                                                ("text_normalization",
+                                                                 False if args.no_text_normalization else None))
                                 if value is not None})
 
 

@@ -141,7 +141,8 @@ class StudentTrainer:
         self.teacher_path = str(teacher_path)
         self.teacher, self.teacher_meta = load_teacher(teacher_path, cfg.task.action_scale_rad, cfg.task)
         self.teacher_digest = file_digest(self.teacher_meta["source"])
-        self.student_cfg = make_student_cfg(cfg.arch, cfg.preset, text_dim=encoder.dim)
+        self.student_cfg = make_student_cfg(cfg.arch, cfg.preset, text_dim=encoder.dim,
+                                            text_normalization=cfg.text_normalization)
         self.student = make_student(self.student_cfg).train()
         self.contract = make_contract(leg_natural_freq_hz=cfg.task.leg_natural_freq_hz)
         self._offset = np.asarray(self.contract.action_offset_rad, np.float64)

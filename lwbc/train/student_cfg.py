@@ -48,6 +48,9 @@ class StudentTrainCfg:
     lambda_kl: float = 1e-3
     """Weight of the KL term (CVAE only)."""
     max_grad_norm: float = 1.0
+    text_normalization: bool = True
+    """Standardise the text embedding inside the student (``StudentCfg.text_normalization``); students
+    shipped before it existed were trained without (``--no-text-normalization``)."""
     relative_tracking: bool = True
     relative_window_s: float = 1.0
     """The paper's dt of the relative-tracking objective."""

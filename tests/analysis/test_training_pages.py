@@ -73,6 +73,7 @@ def test_students_page_compares_teacher_and_students(tiny_clips, tmp_path) -> No
     text = page.read_text()
     assert "| cvae | 2 |" in text and "| mlp | 2 |" in text and "| teacher |" in text
     assert "| CPU-hours |" in text and "compute (h)" not in text
+    assert "--no-text-normalization" not in text  # these runs standardise their text
     assert (tmp_path / "rep" / "loss_curves.png").is_file()
     (tmp_path / "other").mkdir()
     only_teacher = _summary(tmp_path / "other", ["teacher"])
@@ -95,6 +96,10 @@ def test_students_page_from_checkpoints_when_the_runs_are_gone(tmp_path) -> None
                                  tmp_path / "rep")
     text = page.read_text()
     assert "| cvae | 800 |" in text and "not kept" in text and "loss_curves.png" not in text
+    # the shipped students predate the text standardisation and the teacher's randomisation: the
+    # command that rebuilds them must say so
+    cvae_command = next(line for line in text.splitlines() if line.startswith("lwbc train student") and "cvae" in line)
+    assert "--no-text-normalization" in cvae_command and "--randomization paper" in cvae_command
 
 
 def test_the_students_training_command_names_the_library_it_was_trained_on() -> None:

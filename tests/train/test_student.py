@@ -270,6 +270,12 @@ def test_buffer_updates_learning_rate_and_kl_weight_are_set_from_the_command_lin
                  "--updates-per-iteration", "16", "--learning-rate", "1e-4", "--kl-weight", "0.01"]) == 0
     assert (seen["buffer_capacity"], seen["updates_per_iteration"]) == (65536, 16)
     assert (seen["learning_rate"], seen["lambda_kl"]) == (1e-4, 0.01)
+    assert "text_normalization" not in seen
+    assert main(["train", "student", "--teacher", "teacher", "--out", "x", "--no-text-normalization"]) == 0
+    assert seen["text_normalization"] is False
+    from lwbc.policies.students import make_student_cfg
+
+    assert not make_student_cfg("cvae", "compact", 32, text_normalization=False).text_normalization
 
 
 def test_a_fixed_number_of_updates_draws_batches_from_the_whole_buffer(tiny_clips, teacher_ckpt, tmp_path) -> None:
