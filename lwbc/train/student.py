@@ -57,6 +57,7 @@ import numpy as np
 import torch
 
 from lwbc.errors import LwbcError
+from lwbc.policies.activations import use_fast_elu
 from lwbc.policies.checkpoint import make_contract, make_meta, read_checkpoint, save_checkpoint
 from lwbc.policies.contract import check_contract
 from lwbc.policies.loading import build_module
@@ -144,6 +145,8 @@ class StudentTrainer:
         self.student_cfg = make_student_cfg(cfg.arch, cfg.preset, text_dim=encoder.dim,
                                             text_normalization=cfg.text_normalization)
         self.student = make_student(self.student_cfg).train()
+        use_fast_elu(self.teacher)
+        use_fast_elu(self.student)
         self.contract = make_contract(leg_natural_freq_hz=cfg.task.leg_natural_freq_hz)
         self._offset = np.asarray(self.contract.action_offset_rad, np.float64)
         self._scale = np.asarray(self.contract.action_scale, np.float64)

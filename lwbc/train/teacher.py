@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from lwbc.errors import LwbcError, short_reason
+from lwbc.policies.activations import use_fast_elu
 from lwbc.tasks.tracking import TrackingTask
 from lwbc.train import distributed
 from lwbc.train.states import latest_state, pack_history, state_path, unpack_history, write_state
@@ -116,6 +117,8 @@ class TeacherTrainer:
         self.env = TrackingVecEnv(self.task)
         with redirect_stdout(sys.stderr):
             self.runner = distributed.make_runner(self.env, runner_cfg(cfg), str(self.out_dir / "tb"), self.dist)
+        use_fast_elu(self.runner.alg.actor)
+        use_fast_elu(self.runner.alg.critic)
         self.iteration = 0
         self.history: list[dict] = []
         self.parents: list[dict] = []

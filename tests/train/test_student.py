@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from lwbc.errors import LwbcError
+from lwbc.policies.activations import FastELU
 from lwbc.text import make_text_encoder
 from lwbc.train.relative import RelativeTracker
 from lwbc.train.student import StudentTrainer, make_student_train_cfg
@@ -58,6 +59,9 @@ def test_labels_are_the_teachers_absolute_targets_in_raw_units(tiny_clips, teach
     tr.collect_step()
     assert len(tr.buffer) == 4
     assert np.allclose(tr.buffer.oldest_first()["teacher_action"], expected, atol=1e-5)
+    for net in (tr.teacher, tr.student):  # DAgger runs the fast ELU in both networks
+        assert not any(isinstance(m, torch.nn.ELU) for m in net.modules())
+        assert any(isinstance(m, FastELU) for m in net.modules())
     tr.close()
 
 

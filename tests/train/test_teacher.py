@@ -7,6 +7,7 @@ import torch
 from tensordict import TensorDict
 
 from lwbc.errors import LwbcError
+from lwbc.policies.activations import FastELU
 from lwbc.train.teacher import TeacherTrainer, make_teacher_train_cfg
 from lwbc.train.vecenv import mirror_augmentation
 
@@ -62,6 +63,11 @@ def test_exported_teacher_checkpoint_reproduces_the_actor(tiny_clips, tmp_path) 
         expected = trainer.runner.alg.actor(obs)
         got = module(obs["policy"][:, :175], obs["policy"][:, 175:])
     assert meta["kind"] == "teacher" and torch.allclose(got, expected, atol=1e-6)
+    # Training runs the fast ELU; the shipped checkpoint keeps torch's, so evaluation is unchanged.
+    for net in (trainer.runner.alg.actor, trainer.runner.alg.critic):
+        assert any(isinstance(m, FastELU) for m in net.modules())
+        assert not any(isinstance(m, torch.nn.ELU) for m in net.modules())
+    assert any(isinstance(m, torch.nn.ELU) for m in module.modules())
     trainer.close()
 
 
