@@ -10,14 +10,7 @@ from rsl_rl.modules import MLP
 
 from lwbc.policies.activations import use_fast_elu
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """The long teacher run trains on one thread; restore the setting afterwards."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.parametrize("fast", [False, True], ids=["torch_elu", "fast_elu"])

@@ -16,14 +16,7 @@ from lwbc.policies.bench import BENCH_TEXT, make_bench_student
 
 CASES = [("cvae", "paper"), ("cvae", "compact"), ("mlp", "paper"), ("mlp", "compact")]
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Latency is specified on one thread; restore the setting afterwards."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.parametrize(("arch", "preset"), CASES)
