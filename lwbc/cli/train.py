@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from lwbc.errors import LwbcError
 from lwbc.train.run import MOTIONS_HELP
 
 
@@ -42,6 +43,11 @@ def _register_teacher(tsub: argparse._SubParsersAction) -> None:
     t.add_argument("--penalty-ramp-env-steps", type=float,
                    help="env steps over which the effort and smoothness penalties rise from 10 %% to full weight "
                         "(tracker default 2e7; 0: full from the start); with --init-from the steps already taken count")
+    t.add_argument("--reward-weight", action="append", default=[], metavar="NAME=WEIGHT",
+                   help="replace one reward term's weight of the preset (repeatable; e.g. anchor_pos=1.0)")
+    t.add_argument("--max-anchor-drift-m", type=float,
+                   help="end an episode once the anchor is this far from its reference horizontally "
+                        "(tracker default 0.5)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(handler=_train_teacher)
 
@@ -93,7 +99,23 @@ def _train_teacher(args: argparse.Namespace) -> int:
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
                              init_from=args.init_from, ppo_overrides=overrides, preset=args.preset,
-                             cpu_minutes=args.cpu_minutes, penalty_ramp_env_steps=args.penalty_ramp_env_steps)
+                             cpu_minutes=args.cpu_minutes, penalty_ramp_env_steps=args.penalty_ramp_env_steps,
+                             reward_weights=_name_values(args.reward_weight, "--reward-weight"),
+                             max_anchor_drift_m=args.max_anchor_drift_m)
+
+
+def _name_values(items: list[str], flag: str) -> dict[str, float]:
+    """``NAME=VALUE`` arguments as a dict (one clear error for a malformed one)."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise LwbcError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. anchor_pos=1.0") from None
+    return out
 
 
 def _train_student(args: argparse.Namespace) -> int:
@@ -118,14 +140,16 @@ def run_train_teacher(motions: str, out: str, iterations: int, resume: bool, num
                       save_interval: int, no_randomization: bool = False, as_json: bool = False,
                       init_from: str | None = None, ppo_overrides: dict | None = None,
                       preset: str = "paper", cpu_minutes: float | None = None,
-                      penalty_ramp_env_steps: float | None = None) -> int:
+                      penalty_ramp_env_steps: float | None = None, reward_weights: dict[str, float] | None = None,
+                      max_anchor_drift_m: float | None = None) -> int:
     """Train the teacher (:func:`lwbc.train.run.train_teacher`) and print its result (rank 0 only)."""
     from lwbc.cli.output import emit
     from lwbc.train.run import train_teacher
 
     result = train_teacher(motions, out, iterations, resume, num_envs, seed, save_interval,
                            no_randomization=no_randomization, init_from=init_from, ppo_overrides=ppo_overrides,
-                           preset=preset, cpu_minutes=cpu_minutes, penalty_ramp_env_steps=penalty_ramp_env_steps)
+                           preset=preset, cpu_minutes=cpu_minutes, penalty_ramp_env_steps=penalty_ramp_env_steps,
+                           reward_weights=reward_weights, max_anchor_drift_m=max_anchor_drift_m)
     return 0 if result is None else emit(result, as_json)
 
 

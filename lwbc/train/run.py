@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -173,18 +174,52 @@ def train_with_resume(trainer, resume: bool, iterations: int, checkpoint_path: P
         trainer.close()
 
 
+def teacher_task_overrides(preset: str, penalty_ramp_env_steps: float | None = None,
+                           reward_weights: dict[str, float] | None = None,
+                           max_anchor_drift_m: float | None = None) -> dict:
+    """The task fields the teacher's command line replaces, checked before anything loads: the
+    regularisers' phase-in, reward weights by term name (an unknown name lists the preset's terms)
+    and the anchor-drift termination."""
+    overrides: dict = {}
+    if penalty_ramp_env_steps is not None:
+        if penalty_ramp_env_steps < 0:
+            raise LwbcError(f"--penalty-ramp-env-steps must be >= 0, got {penalty_ramp_env_steps}")
+        overrides["penalty_ramp_env_steps"] = float(penalty_ramp_env_steps)
+    if reward_weights:
+        from lwbc.tasks.terms import reward_table
+
+        table = reward_table(preset)
+        unknown = sorted(set(reward_weights) - set(table))
+        if unknown:
+            raise LwbcError(f"--reward-weight: no reward term {', '.join(unknown)} in preset {preset!r}; "
+                            f"valid: {', '.join(table)}")
+        bad = {k: v for k, v in reward_weights.items() if not math.isfinite(v)}
+        if bad:
+            raise LwbcError(f"--reward-weight: weights must be finite, got {bad}")
+        overrides["reward_weights"] = tuple((name, float(reward_weights.get(name, term.weight)))
+                                            for name, term in table.items())
+    if max_anchor_drift_m is not None:
+        if not max_anchor_drift_m > 0:
+            raise LwbcError(f"--max-anchor-drift-m must be positive, got {max_anchor_drift_m}")
+        overrides["max_anchor_drift_m"] = float(max_anchor_drift_m)
+    return overrides
+
+
 def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_envs: int | None, seed: int,
                   save_interval: int, no_randomization: bool = False, init_from: str | None = None,
                   ppo_overrides: dict | None = None, preset: str = "paper",
-                  cpu_minutes: float | None = None, penalty_ramp_env_steps: float | None = None) -> dict | None:
+                  cpu_minutes: float | None = None, penalty_ramp_env_steps: float | None = None,
+                  reward_weights: dict[str, float] | None = None,
+                  max_anchor_drift_m: float | None = None) -> dict | None:
     """Train (or continue training) the PPO teacher; returns the run's result (None on the ranks
     other than 0 of a torchrun job, which report nothing).
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
     num_mini_batches), typically together with ``init_from``; ``penalty_ramp_env_steps`` the env
-    steps over which the regularisers rise from 10 % to full weight (0: full from the start)."""
-    if penalty_ramp_env_steps is not None and penalty_ramp_env_steps < 0:
-        raise LwbcError(f"--penalty-ramp-env-steps must be >= 0, got {penalty_ramp_env_steps}")
+    steps over which the regularisers rise from 10 % to full weight (0: full from the start);
+    ``reward_weights`` replaces weights of the preset's reward terms by name and
+    ``max_anchor_drift_m`` its anchor-drift termination (:func:`teacher_task_overrides`)."""
+    task_overrides = teacher_task_overrides(preset, penalty_ramp_env_steps, reward_weights, max_anchor_drift_m)
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
     for name, value in (ppo_overrides or {}).items():
@@ -208,8 +243,7 @@ def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_env
     cfg = make_teacher_train_cfg(num_envs=num_envs or (256 if preset == "tracker" else 64), seed=seed,
                                  randomize=not no_randomization, preset=preset,
                                  save_interval=save_interval, iterations=iterations,
-                                 task_overrides=({} if penalty_ramp_env_steps is None else
-                                                 {"penalty_ramp_env_steps": float(penalty_ramp_env_steps)}),
+                                 task_overrides=task_overrides,
                                  **(ppo_overrides or {}))
     out_dir = Path(out)
     trainer = TeacherTrainer(cfg, clips, out_dir, motions_id)

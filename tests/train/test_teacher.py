@@ -175,3 +175,31 @@ def test_the_regularisers_phase_in_is_set_from_the_command_line(monkeypatch) -> 
     assert cfg.task.penalty_ramp_env_steps == 1e15 and cfg.task.preset == "tracker"
     with pytest.raises(LwbcError, match="penalty-ramp-env-steps must be >= 0"):
         train_teacher("builtin", "unused", 1, False, None, 0, 1, penalty_ramp_env_steps=-1.0)
+
+
+def test_reward_weights_and_the_drift_limit_are_set_from_the_command_line(monkeypatch) -> None:
+    """--reward-weight NAME=W replaces that term's weight only; --max-anchor-drift-m the drift
+    termination; an unknown term lists the valid ones and a malformed pair is one clear error."""
+    import lwbc.cli.train as cli_train
+    from lwbc.cli import main
+    from lwbc.tasks.terms import reward_table
+    from lwbc.train.run import teacher_task_overrides, train_teacher
+
+    seen: dict = {}
+    monkeypatch.setattr(cli_train, "run_train_teacher", lambda **kw: seen.update(kw) or 0)
+    assert main(["train", "teacher", "--out", "x", "--preset", "tracker", "--reward-weight", "anchor_pos=2",
+                 "--reward-weight", "feet_slide=-1.5", "--max-anchor-drift-m", "0.35"]) == 0
+    assert seen["reward_weights"] == {"anchor_pos": 2.0, "feet_slide": -1.5} and seen["max_anchor_drift_m"] == 0.35
+    overrides = teacher_task_overrides("tracker", reward_weights=seen["reward_weights"], max_anchor_drift_m=0.35)
+    cfg = make_teacher_train_cfg(preset="tracker", task_overrides=overrides)
+    weights = dict(cfg.task.reward_weights)
+    defaults = {name: term.weight for name, term in reward_table("tracker").items()}
+    assert weights["anchor_pos"] == 2.0 and weights["feet_slide"] == -1.5
+    assert {k: v for k, v in weights.items() if k not in ("anchor_pos", "feet_slide")} == \
+        {k: v for k, v in defaults.items() if k not in ("anchor_pos", "feet_slide")}
+    assert cfg.task.max_anchor_drift_m == 0.35
+    with pytest.raises(LwbcError, match="no reward term anchor_yaw .*valid: anchor_pos"):
+        train_teacher("builtin", "unused", 1, False, None, 0, 1, preset="tracker", reward_weights={"anchor_yaw": 1.0})
+    with pytest.raises(LwbcError, match="max-anchor-drift-m must be positive"):
+        train_teacher("builtin", "unused", 1, False, None, 0, 1, preset="tracker", max_anchor_drift_m=0.0)
+    assert main(["train", "teacher", "--out", "x", "--reward-weight", "anchor_pos"]) == 2
