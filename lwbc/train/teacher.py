@@ -302,32 +302,39 @@ class TeacherTrainer:
         return self.history
 
     def export_policy(self, path: str | Path) -> Path:
-        """Write the actor as a self-describing lwbc ``teacher`` checkpoint (inference only).
-
-        The network's raw output is a residual on the reference joint angles of the next control
-        step: target = reference + ``action_scale_rad`` * raw (recorded in ``train_config``).
-        """
-        from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
-        from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
-        from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS, size
-
-        reference_layout = TEACHER_REFERENCE_LAYOUTS[self.cfg.task.observation]
-        arch = make_teacher_cfg(hidden=self.cfg.hidden_dims, reference_dim=size(reference_layout))
-        actor = TeacherActor(arch)
-        state = {k: v for k, v in self.runner.alg.actor.state_dict().items() if not k.startswith("distribution")}
-        actor.load_state_dict(state, strict=True)
-        train_config = {**cfg_to_json(self.cfg), "iteration": self.iteration, "motions": self.motions_id,
-                        "warm_started_from": self.parents,
-                        "action_parameterisation": "reference_joint_pos + action_scale * raw"}
-        contract = make_contract(action_scale=tuple(float(x) for x in self.task.action_scale),
-                                 action_offset="reference_joint_pos", reference_layout=reference_layout,
-                                 leg_natural_freq_hz=self.cfg.task.leg_natural_freq_hz)
-        meta = make_meta("teacher", arch.to_dict(), contract, train_config=train_config)
+        """Write the actor as a self-describing lwbc ``teacher`` checkpoint (inference only;
+        :func:`write_teacher_checkpoint`)."""
         if not self.dist.is_main:  # rank 0 writes it
             return Path(path)
-        return save_checkpoint(path, actor, meta)
+        return write_teacher_checkpoint(path, self.runner.alg.actor.state_dict(), self.cfg, self.iteration,
+                                       self.motions_id, self.parents, self.task.action_scale)
 
     def close(self) -> None:
         """Release the simulator; with several ranks, wait for all and end the process group."""
         self.env.close()
         distributed.shutdown(self.dist)
+
+
+def write_teacher_checkpoint(path: str | Path, actor_state: dict, cfg: TeacherTrainCfg, iteration: int,
+                             motions_id: str, parents: list[dict], action_scale: np.ndarray) -> Path:
+    """Write an rsl-rl actor's weights (``actor_state``, its distribution dropped) as a
+    self-describing lwbc ``teacher`` checkpoint of a run with configuration ``cfg``.
+
+    The network's raw output is a residual on the reference joint angles of the next control
+    step: target = reference + ``action_scale`` * raw (recorded in ``train_config``)."""
+    from lwbc.policies.checkpoint import make_contract, make_meta, save_checkpoint
+    from lwbc.policies.teacher import TeacherActor, make_teacher_cfg
+    from lwbc.sim.layout import TEACHER_REFERENCE_LAYOUTS, size
+
+    reference_layout = TEACHER_REFERENCE_LAYOUTS[cfg.task.observation]
+    arch = make_teacher_cfg(hidden=cfg.hidden_dims, reference_dim=size(reference_layout))
+    actor = TeacherActor(arch)
+    actor.load_state_dict({k: v for k, v in actor_state.items() if not k.startswith("distribution")}, strict=True)
+    train_config = {**cfg_to_json(cfg), "iteration": int(iteration), "motions": motions_id,
+                    "warm_started_from": parents,
+                    "action_parameterisation": "reference_joint_pos + action_scale * raw"}
+    contract = make_contract(action_scale=tuple(float(x) for x in action_scale),
+                             action_offset="reference_joint_pos", reference_layout=reference_layout,
+                             leg_natural_freq_hz=cfg.task.leg_natural_freq_hz)
+    meta = make_meta("teacher", arch.to_dict(), contract, train_config=train_config)
+    return save_checkpoint(path, actor, meta)

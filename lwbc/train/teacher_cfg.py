@@ -134,3 +134,28 @@ def _upgraded(saved: dict) -> dict:
     if not LEGACY_DEFAULTS:
         LEGACY_DEFAULTS.update(cfg_to_json(TeacherTrainCfg()))
     return upgrade_config(saved, LEGACY_DEFAULTS)
+
+
+def _tupled(value: object) -> object:
+    """JSON lists back as the tuples the frozen configuration holds."""
+    return tuple(_tupled(v) for v in value) if isinstance(value, list) else value
+
+
+def cfg_from_json(saved: dict, source: str = "training state") -> TeacherTrainCfg:
+    """Inverse of :func:`cfg_to_json` for a stored configuration of any version (older ones are
+    upgraded first); an unknown field is named with the valid ones."""
+    from dataclasses import fields
+
+    from lwbc.errors import LwbcError, choices_message
+    from lwbc.sim.randomization import randomization_cfg_from_dict
+
+    data = _upgraded(saved)
+    task = dict(data["task"])
+    randomization = randomization_cfg_from_dict(task.pop("randomization"), source)
+    for cls, given in ((TaskCfg, task), (TeacherTrainCfg, data)):
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(set(given) - set(valid))
+        if unknown:
+            raise LwbcError(f"{source}: " + choices_message(f"{cls.__name__} field", unknown[0], valid))
+    task_cfg = TaskCfg(randomization=randomization, **{k: _tupled(v) for k, v in task.items()})
+    return TeacherTrainCfg(task=task_cfg, **{k: _tupled(v) for k, v in data.items() if k != "task"})
