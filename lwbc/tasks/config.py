@@ -115,6 +115,12 @@ def task_overrides_for_contract(contract: object) -> dict[str, object]:
     return out
 
 
+TRACKER_MAX_ANCHOR_DRIFT_M = 0.35
+"""The tracker preset's drift termination: below the 0.45 m or so of pelvis drift at which the
+evaluation's keypoint rule (mean distance 0.5 m) fails an episode, so training ends an episode
+where evaluation would (0.5 m never fired in training; see ``anchor_pos`` in :mod:`lwbc.tasks.terms`)."""
+
+
 def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, preset: str = "paper",
                   **overrides: object) -> TaskCfg:
     """The tracking task; ``preset`` ``paper`` (the paper's MDP) or ``tracker`` (see the module doc);
@@ -125,6 +131,7 @@ def make_task_cfg(num_envs: int = 64, seed: int = 0, randomize: bool = True, pre
         base: dict[str, object] = dict(
             preset="tracker", observation="tracker", leg_natural_freq_hz=10.0, action_scale_effort_fraction=0.25,
             penalty_ramp_env_steps=2e7, adaptive_sampling=True, curriculum=False,
+            max_anchor_drift_m=TRACKER_MAX_ANCHOR_DRIFT_M,
             reward_weights=tuple((k, t.weight) for k, t in terms.TRACKER_REWARDS.items()))
     elif preset == "paper":
         rand, base = make_randomization_cfg(enabled=randomize), {}

@@ -83,6 +83,35 @@ def test_standing_through_a_turn_ends_the_episode_on_heading(tiny_clips) -> None
     task.close()
 
 
+def test_a_robot_left_behind_by_a_walking_reference_ends_on_drift_at_0_35_m(tiny_clips) -> None:
+    """The tracker preset ends an episode once the pelvis is 0.35 m (horizontally) from its
+    reference's: before the evaluation's keypoint rule would fail it, not after."""
+    from lwbc.motion.library import MotionClip
+    from lwbc.tasks.config import TRACKER_MAX_ANCHOR_DRIFT_M
+
+    base = tiny_clips[0]
+    n = len(base.joint_pos)
+    shift = np.zeros((n, 3))
+    # the reference stands for 0.2 s (the robot starts at rest), then walks at 1 m/s; the robot's
+    # targets stay at the home pose
+    shift[:, 0] = np.clip(np.arange(n) / base.fps - 0.2, 0.0, None)
+    walking = MotionClip(**{**base.__dict__, "name": "walk", "root_pos_w": base.root_pos_w + shift,
+                            "keypoint_pos_w": base.keypoint_pos_w + shift[:, None, :]})
+    task = TrackingTask(make_task_cfg(num_envs=2, preset="tracker", randomize=False, leg_natural_freq_hz=30.0),
+                        [walking])
+    assert task.cfg.max_anchor_drift_m == TRACKER_MAX_ANCHOR_DRIFT_M == 0.35
+    task.reset(np.arange(2), clip=np.zeros(2, dtype=np.int64), time_s=np.zeros(2))
+    for _ in range(n - 2):
+        ref_xy = task.ref.frame(task.clip, task.time_s).root_pos_w[0, :2]
+        gap_m = float(np.linalg.norm(task.sim.sensor_base_pos_w[0, :2] - ref_xy))
+        result = task.step_targets(np.tile(task.home, (2, 1)))
+        if result.terminated.any():
+            break
+    assert result.terminated.all() and result.log["Termination/drift"] == 1.0
+    assert 0.33 < gap_m <= 0.37  # it fired as the gap passed 0.35 m (one step moves the reference 2 cm)
+    task.close()
+
+
 def test_tracker_task_rejects_weights_of_another_preset() -> None:
     """A paper weight table given to the tracker preset names the unknown and missing terms."""
     from lwbc.tasks.rewards import REWARD_WEIGHTS
