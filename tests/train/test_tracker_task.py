@@ -104,11 +104,13 @@ def test_a_robot_left_behind_by_a_walking_reference_ends_on_drift_at_0_35_m(tiny
     for _ in range(n - 2):
         ref_xy = task.ref.frame(task.clip, task.time_s).root_pos_w[0, :2]
         gap_m = float(np.linalg.norm(task.sim.sensor_base_pos_w[0, :2] - ref_xy))
+        robot_travel_m = float(np.linalg.norm(task.sim.sensor_base_pos_w[0, :2]))  # before the step's auto-reset
         result = task.step_targets(np.tile(task.home, (2, 1)))
         if result.terminated.any():
             break
     assert result.terminated.all() and result.log["Termination/drift"] == 1.0
     assert 0.33 < gap_m <= 0.37  # it fired as the gap passed 0.35 m (one step moves the reference 2 cm)
+    assert robot_travel_m < 0.1  # the robot stood; the reference walked away from it
     task.close()
 
 
