@@ -137,11 +137,12 @@ assert tuple(PAPER_REWARDS) == tuple(rewards.REWARD_WEIGHTS) and all(
     PAPER_REWARDS[k].weight == w for k, w in rewards.REWARD_WEIGHTS.items())
 
 TRACKER_REWARDS: dict[str, RewardTerm] = {
-    # 1.0, not 0.5, with the drift termination at 0.35 m: at equal CPU from iteration 6,000 this pair
-    # took success from 56.5 / 46.3 % to 68.1 / 68.1 % (two seeds) and halved "lost tracking"
-    # (reports/teacher/ab.md): the teacher returns to its reference after pushes instead of drifting.
+    # Both anchor terms 1.0, not 0.5 (reports/teacher/ab.md, at equal CPU, two seeds each): with
+    # the drift termination at 0.35 m, anchor_pos 1.0 took success from 56.5 / 46.3 % to
+    # 68.1 / 68.1 % (iteration 6,000 on); anchor_ori 1.0 then from 61.6 / 65.3 % to 79.6 / 73.1 %
+    # (iteration 6,600 on): the teacher returns to its reference's place and heading after pushes.
     "anchor_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_anchor_pos(s.sim.sensor_base_pos_w, s.ref_root_pos_w)),
-    "anchor_ori": RewardTerm(0.5, lambda s: tracker_rewards.compute_anchor_ori(s.sim.rot_wb, s.ref_rot_wb)),
+    "anchor_ori": RewardTerm(1.0, lambda s: tracker_rewards.compute_anchor_ori(s.sim.rot_wb, s.ref_rot_wb)),
     "body_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_body_pos(s.body_rel, s.ref_body_rel)),
     "joint_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_joint_pos(s.sim.joint_pos, s.ref.joint_pos)),
     "root_lin_vel": RewardTerm(1.0, lambda s: tracker_rewards.compute_root_lin_vel(s.sim.base_lin_vel_w, s.ref.root_lin_vel_w)),
