@@ -33,8 +33,10 @@ def export_teacher_state(state: str | Path, out: str | Path) -> dict:
     cfg = cfg_from_json(json.loads(saved["config_json"]), str(source))
     clips, _ = resolve_motions("builtin")
     task = TrackingTask(replace(cfg.task, num_envs=1), clips[:1])
+    action_scale = task.action_scale.copy()
+    task.close()
     parents = json.loads(saved.get("parents_json", "[]"))
     iteration = int(saved["iteration"])
     path = write_teacher_checkpoint(out, saved["alg"]["actor_state_dict"], cfg, iteration, str(saved["motions"]),
-                                    parents, task.action_scale)
+                                    parents, action_scale)
     return {"state": str(source), "checkpoint": str(path), "iteration": iteration, "motions": str(saved["motions"])}
