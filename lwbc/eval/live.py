@@ -28,10 +28,10 @@ class LiveStudent:
 
     def __init__(self, policy: str, text: str, reference_clips: list | None = None) -> None:
         from lwbc.eval.provenance import encoder_for
-        from lwbc.eval.rollout import _default_references
+        from lwbc.eval.rollout import _default_references, plan_sim_cfg
         from lwbc.policies.checkpoint import read_checkpoint, resolve_checkpoint
         from lwbc.policies.loading import load_policy
-        from lwbc.sim.batch import BatchedSim, make_sim_cfg
+        from lwbc.sim.batch import BatchedSim
 
         self.path = resolve_checkpoint(policy)
         self.meta, _ = read_checkpoint(self.path)
@@ -41,7 +41,7 @@ class LiveStudent:
             raise LwbcError("--text must hold a command, e.g. --text 'walk forward'")
         self.encoder = encoder_for(self.meta)
         self.student = load_policy(self.path, encoder=self.encoder)
-        self.sim = BatchedSim(make_sim_cfg(1, leg_natural_freq_hz=self.student.contract.leg_natural_freq_hz))
+        self.sim = BatchedSim(plan_sim_cfg(self.student, randomize=False))
         self.clips = reference_clips if reference_clips is not None else _default_references()
         self.time_s = 0.0
         self._lock = threading.Lock()

@@ -43,7 +43,7 @@ from lwbc.eval.mcap_log import McapLogCfg, RolloutWriter, make_mcap_log_cfg
 from lwbc.eval.plan import Plan, PlanProgress
 from lwbc.eval.provenance import encoder_for
 from lwbc.policies.checkpoint import Policy
-from lwbc.sim.batch import BatchedSim, make_sim_cfg
+from lwbc.sim.batch import BatchedSim, SimCfg, make_sim_cfg
 from lwbc.sim.randomization import make_randomization_cfg
 from lwbc.text.encoders import TextEncoder, check_encoder_matches
 from lwbc.tasks.rewards import compute_keypoint_tracking
@@ -115,6 +115,14 @@ class RolloutResult:
     """The world's state after the last step."""
 
 
+def plan_sim_cfg(policy: Policy, seed: int = 0, randomize: bool = True) -> SimCfg:
+    """One simulated world on the robot the policy was trained on: its contract fixes the PD gains
+    (``leg_natural_freq_hz``; the tracker-era students use 10 Hz, the simulator's default is 30 Hz,
+    on which they fall within a second), with the default randomisation and pushes or none."""
+    return make_sim_cfg(1, seed=seed, threads=1, randomization=make_randomization_cfg(enabled=randomize),
+                        leg_natural_freq_hz=float(policy.contract.leg_natural_freq_hz))
+
+
 def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, *, seed: int = 0,
              randomize: bool = True, encoder: TextEncoder | None = None,
              text_rate_hz: float = DEFAULT_TEXT_RATE_HZ, log_cfg: McapLogCfg | None = None,
@@ -134,7 +142,7 @@ def run_plan(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None
                         "which needs a reference motion instead of a text command")
     encoder = encoder or encoder_for(policy.meta)
     check_encoder_matches(policy.meta, encoder)
-    sim = BatchedSim(make_sim_cfg(1, seed=seed, threads=1, randomization=make_randomization_cfg(enabled=randomize)))
+    sim = BatchedSim(plan_sim_cfg(policy, seed=seed, randomize=randomize))
     try:
         result = _run(policy, plan, out_mcap, sim, seed, randomize, encoder, text_rate_hz, log_cfg, metadata,
                       checkpoint, suite, fidelity, reference_clips, progress)
@@ -292,5 +300,5 @@ def _run(policy: Policy, plan: Plan, out_mcap: str | os.PathLike[str] | None, si
                          final_qpos=sim.qpos[0].copy())
 
 
-__all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "DEFAULT_TEXT_RATE_HZ", "FIDELITY_KEYS", "is_fallen", "fall_onsets", "count_falls",
+__all__ = ["FALL_HEIGHT_M", "MAX_TILT_GRAVITY_Z", "DEFAULT_TEXT_RATE_HZ", "FIDELITY_KEYS", "plan_sim_cfg", "is_fallen", "fall_onsets", "count_falls",
            "summarize_steps", "RolloutResult", "plan_families", "plan_fidelity", "run_plan"]

@@ -59,3 +59,30 @@ def test_fidelity_can_be_left_out(setup: tuple, tmp_path: Path) -> None:
     policy, _ = setup
     summary = run_plan(policy, parse_plan("go: 0.2\n"), None, fidelity=False).summary
     assert "family" not in summary["commands"][0] and "command_fidelity" not in summary
+
+
+@pytest.mark.parametrize("leg_hz", [10.0, 30.0])
+def test_run_simulates_the_robot_of_the_students_contract(leg_hz: float, tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """`lwbc run` steps the robot the student was trained on: a 10 Hz student on the simulator's
+    default 30 Hz legs falls within a second, so the plan's world takes the contract's PD gains."""
+    import lwbc.eval.rollout as rollout
+    from lwbc.robot.config import make_g1_cfg, pd_gains
+
+    cfg = make_student_cfg("cvae", "compact", text_dim=32)
+    meta = make_meta("cvae", cfg.to_dict(), make_contract(leg_natural_freq_hz=leg_hz),
+                     make_text_encoder("hashing", dim=32))
+    policy = load_policy(save_checkpoint(tmp_path / "student.pt", make_student(cfg), meta))
+    built: list = []
+
+    class RecordingSim(rollout.BatchedSim):
+        def __init__(self, sim_cfg: object) -> None:
+            super().__init__(sim_cfg)
+            built.append(self)
+
+    monkeypatch.setattr(rollout, "BatchedSim", RecordingSim)
+    run_plan(policy, parse_plan("go: 0.1\n"), None, randomize=False, fidelity=False)
+    (sim,) = built
+    knee = sim.base_model.actuator("left_knee").id
+    expected_kp = pd_gains("left_knee_joint", make_g1_cfg(leg_natural_freq_hz=leg_hz))[0]
+    assert sim.base_model.actuator_gainprm[knee, 0] == pytest.approx(expected_kp)
