@@ -70,6 +70,11 @@ class TaskCfg:
     (evaluation and distillation take it from the teacher checkpoint's contract)."""
     robot_mjcf: str = ""
     """An external G1 MJCF to simulate instead of the built-in model (sim2sim evaluation, ``lwbc eval --mjcf``)."""
+    clip_start_share: float = 0.0
+    """Share of the resets (those without a given phase) that start at the clip's first frame
+    instead of a random phase. Every evaluation episode and every text command starts there, from
+    rest, while uniform reference-state initialisation starts a few per cent of training episodes
+    in a clip's first half second (``lwbc train student --clip-start-share``)."""
 
     def __post_init__(self) -> None:
         if self.preset not in terms.PRESETS:
@@ -86,6 +91,8 @@ class TaskCfg:
             raise LwbcError("action_scale_rad and episode_length_s must be positive, action_scale_effort_fraction >= 0")
         if self.leg_natural_freq_hz <= 0 or self.penalty_ramp_env_steps < 0:
             raise LwbcError("leg_natural_freq_hz must be positive and penalty_ramp_env_steps >= 0")
+        if not 0.0 <= self.clip_start_share <= 1.0:
+            raise LwbcError(f"clip_start_share must be within [0, 1], got {self.clip_start_share}")
 
 
 TRACKER_JOINT_OFFSET_RAD = (-0.01, 0.01)

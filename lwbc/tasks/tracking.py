@@ -165,6 +165,8 @@ class TrackingTask:
                 t = self.rng.random(len(ids)) * latest_all[c]
             else:
                 t = np.asarray(time_s, dtype=np.float64)
+        if time_s is None and self.cfg.clip_start_share > 0:  # no draw when off: old runs resume bit for bit
+            t = np.where(self.rng.random(len(ids)) < self.cfg.clip_start_share, 0.0, t)
         f = self.ref.frame(c, t)
         self.ref_offset_w[ids] = 0.0
         qpos = np.concatenate([f.root_pos_w, f.root_quat_wxyz, f.joint_pos], axis=1)

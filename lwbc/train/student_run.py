@@ -45,14 +45,15 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
                   iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
                   num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
                   randomization: str = "teacher", cpu_minutes: float | None = None,
-                  **overrides: Any) -> dict[str, Any]:
+                  clip_start_share: float = 0.0, **overrides: Any) -> dict[str, Any]:
     """Train (or continue) a student by DAgger from ``teacher``; returns the run's result.
 
     Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final
     student checkpoint to ``OUT/<arch>.pt``. ``overrides`` go to ``StudentTrainCfg``.
     ``randomization`` ``teacher`` distils under the randomisation and pushes the teacher was
     trained under (its checkpoint's record; the paper's default when it records none), ``paper``
-    under the paper's default; ``cpu_minutes`` stops the run once it has used that much CPU time.
+    under the paper's default; ``cpu_minutes`` stops the run once it has used that much CPU time;
+    ``clip_start_share`` of the episodes start at their clip's first frame (``TaskCfg.clip_start_share``).
     """
     if randomization not in STUDENT_RANDOMIZATIONS:
         raise LwbcError(choices_message("student randomisation", randomization, STUDENT_RANDOMIZATIONS))
@@ -81,6 +82,10 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
     scale, teacher_task = teacher_task_settings(teacher)
     if no_randomization or randomization == "paper":
         teacher_task.pop("randomization", None)
+    if not 0.0 <= clip_start_share <= 1.0:
+        raise LwbcError(f"--clip-start-share must be within [0, 1], got {clip_start_share}")
+    if clip_start_share > 0:  # absent when off, so runs that predate the setting resume
+        teacher_task["clip_start_share"] = float(clip_start_share)
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)
     cfg = make_student_train_cfg(arch=arch, preset=preset, num_envs=num_envs, seed=seed,

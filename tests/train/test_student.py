@@ -293,3 +293,26 @@ def test_a_fixed_number_of_updates_draws_batches_from_the_whole_buffer(tiny_clip
     epoch.iterate()
     assert epoch.iterate()["updates"] == 8.0  # one pass: 64 rows / 8
     epoch.close()
+
+
+def test_clip_start_share_reaches_the_distillation_task(tiny_clips, teacher_ckpt, tmp_path, monkeypatch,
+                                                        capsys) -> None:
+    """--clip-start-share lands in the run's task (and the exported student's record); a value
+    outside [0, 1] is one line and exit status 2, before anything is trained."""
+    import lwbc.train.run as run_module
+    from lwbc.cli import main
+    from lwbc.cli.train import run_train_student
+    from lwbc.policies.checkpoint import read_checkpoint
+
+    monkeypatch.setattr(run_module, "resolve_motions", lambda motions: (tiny_clips, "tiny"))
+    kw = dict(teacher=teacher_ckpt, arch="mlp", encoder="hashing", preset="compact", motions="tiny",
+              out=str(tmp_path / "run"), num_envs=4, save_interval=1, as_json=True, steps_per_iteration=4,
+              buffer_capacity=64, batch_size=32, torch_threads=1)
+    assert run_train_student(iterations=1, clip_start_share=0.5, **kw) == 0
+    ckpt = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["checkpoint"]
+    assert read_checkpoint(ckpt)[0]["train_config"]["task"]["clip_start_share"] == 0.5
+    assert main(["train", "student", "--teacher", teacher_ckpt, "--out", str(tmp_path / "bad"),
+                 "--clip-start-share", "1.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--clip-start-share must be within [0, 1]" in err[0]
+    assert not (tmp_path / "bad").exists()
