@@ -36,6 +36,9 @@ def _register_teacher(tsub: argparse._SubParsersAction) -> None:
     t.add_argument("--init-from", help="start this run from another run's training state (its folder or a train_*.pt): "
                    "networks, optimiser, iteration count and history carry over; PPO settings may differ")
     t.add_argument("--entropy-coef", type=float, help="PPO entropy bonus (default 0.001)")
+    t.add_argument("--learning-rate", type=float,
+                   help="PPO's Adam step size (default 3e-4 tracker, fixed; 1e-3 paper, adapted on the KL); "
+                        "with --init-from a fixed rate replaces the parent's")
     t.add_argument("--learning-epochs", type=int, help="PPO epochs per iteration (default 3)")
     t.add_argument("--mini-batches", type=int, help="PPO mini-batches per epoch (default 2 paper, 4 tracker)")
     t.add_argument("--torch-threads", type=int, help="threads for PPO's updates (default: every core; 1 is faster "
@@ -97,7 +100,8 @@ def _train_teacher(args: argparse.Namespace) -> int:
     overrides = {name: value for name, value in (("entropy_coef", args.entropy_coef),
                                                  ("num_learning_epochs", args.learning_epochs),
                                                  ("num_mini_batches", args.mini_batches),
-                                                 ("torch_threads", args.torch_threads)) if value is not None}
+                                                 ("torch_threads", args.torch_threads),
+                                                 ("learning_rate", args.learning_rate)) if value is not None}
     return run_train_teacher(motions=args.motions, out=args.out, iterations=args.iterations, resume=args.resume,
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,

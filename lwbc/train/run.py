@@ -215,7 +215,7 @@ def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_env
     other than 0 of a torchrun job, which report nothing).
 
     ``ppo_overrides`` replaces fields of the PPO configuration (entropy_coef, num_learning_epochs,
-    num_mini_batches), typically together with ``init_from``; ``penalty_ramp_env_steps`` the env
+    num_mini_batches, learning_rate), typically together with ``init_from``; ``penalty_ramp_env_steps`` the env
     steps over which the regularisers rise from 10 % to full weight (0: full from the start);
     ``reward_weights`` replaces weights of the preset's reward terms by name and
     ``max_anchor_drift_m`` its anchor-drift termination (:func:`teacher_task_overrides`)."""
@@ -223,7 +223,10 @@ def train_teacher(motions: str, out: str, iterations: int, resume: bool, num_env
     if iterations < 1:
         raise LwbcError(f"--iterations must be at least 1, got {iterations}")
     for name, value in (ppo_overrides or {}).items():
-        if value < (0 if name == "entropy_coef" else 1):
+        if name == "learning_rate":
+            if not value > 0:
+                raise LwbcError(f"--learning-rate must be positive, got {value}")
+        elif value < (0 if name == "entropy_coef" else 1):
             raise LwbcError(f"{name} must be {'>= 0' if name == 'entropy_coef' else 'at least 1'}, got {value}")
     if cpu_minutes is not None and not cpu_minutes > 0:
         raise LwbcError(f"--cpu-minutes must be positive, got {cpu_minutes}")

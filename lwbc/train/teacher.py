@@ -187,7 +187,8 @@ class TeacherTrainer:
     def warm_start(self, path: str | Path) -> None:
         """Continue another run's training state under this run's (different) PPO settings.
 
-        Networks, observation normalisers, optimiser and learning rate, iteration count and
+        Networks, observation normalisers, optimiser and (under the adaptive schedule) learning
+        rate, iteration count and
         history carry over, and so does the regularisers' phase-in (the env steps taken); the simulator
         and curriculum carry over when the task configuration is the same; the parent's checkpoint, iteration and configuration are recorded in
         ``parents`` (saved with every state and exported with the policy).
@@ -202,6 +203,10 @@ class TeacherTrainer:
         same_task = (_learning_config(parent_cfg)["task"] == _learning_config(cfg_to_json(self.cfg))["task"]
                      and state.get("motions") == self.motions_id)
         self._restore(state, task=same_task)
+        if self.cfg.schedule == "fixed":  # a fixed rate is a setting of this run, not state to inherit
+            self.runner.alg.learning_rate = float(self.cfg.learning_rate)
+            for group in self.runner.alg.optimizer.param_groups:
+                group["lr"] = self.runner.alg.learning_rate
         self.parents = [*json.loads(state.get("parents_json", "[]")),
                         {"checkpoint": str(path), "iteration": int(state["iteration"]), "config": parent_cfg}]
 

@@ -203,3 +203,37 @@ def test_reward_weights_and_the_drift_limit_are_set_from_the_command_line(monkey
     with pytest.raises(LwbcError, match="max-anchor-drift-m must be positive"):
         train_teacher("builtin", "unused", 1, False, None, 0, 1, preset="tracker", max_anchor_drift_m=0.0)
     assert main(["train", "teacher", "--out", "x", "--reward-weight", "anchor_pos"]) == 2
+
+
+def test_a_warm_start_under_a_fixed_schedule_takes_this_runs_learning_rate(tiny_clips, tmp_path) -> None:
+    """--init-from with --learning-rate: a fixed rate is this run's setting (Adam's groups too),
+    while a resumed run keeps the rate its state holds."""
+    fixed = dict(num_envs=4, seed=0, randomize=True, num_steps_per_env=8, save_interval=2, schedule="fixed")
+    parent = TeacherTrainer(make_teacher_train_cfg(learning_rate=3e-4, **fixed), tiny_clips, tmp_path / "p", "tiny")
+    parent.train(2, progress=False)
+    parent.close()
+    child = TeacherTrainer(make_teacher_train_cfg(learning_rate=1e-4, **fixed), tiny_clips, tmp_path / "c", "tiny")
+    child.warm_start(parent.latest_checkpoint())
+    assert child.runner.alg.learning_rate == 1e-4
+    assert {g["lr"] for g in child.runner.alg.optimizer.param_groups} == {1e-4}
+    child.train(3, progress=False)
+    child.close()
+    resumed = TeacherTrainer(make_teacher_train_cfg(learning_rate=1e-4, **fixed), tiny_clips, tmp_path / "c", "tiny")
+    resumed.load(resumed.latest_checkpoint())
+    assert resumed.runner.alg.learning_rate == 1e-4 and resumed.parents[-1]["config"]["learning_rate"] == 3e-4
+    resumed.close()
+
+
+def test_the_teacher_learning_rate_is_set_from_the_command_line(monkeypatch, capsys) -> None:
+    """--learning-rate reaches PPO's settings; a rate that is not positive is one line, exit status 2."""
+    import lwbc.cli.train as cli_train
+    from lwbc.cli import main
+
+    seen: dict = {}
+    monkeypatch.setattr(cli_train, "run_train_teacher", lambda **kw: seen.update(kw) or 0)
+    assert main(["train", "teacher", "--out", "x", "--learning-rate", "1e-4"]) == 0
+    assert seen["ppo_overrides"]["learning_rate"] == 1e-4
+    monkeypatch.undo()
+    assert main(["train", "teacher", "--out", "x", "--learning-rate", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--learning-rate must be positive" in err[0]
