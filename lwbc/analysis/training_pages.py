@@ -16,6 +16,7 @@ from lwbc.analysis.training_report import (
 )
 from lwbc.analysis.progress import cpu_hours
 from lwbc.errors import LwbcError
+from lwbc.train.student_run import STUDENT_CLIP_START_SHARE
 
 PAPER_PUSH_INTERVAL_S = (10.0, 15.0)
 """The paper's push interval as a training configuration records it (``lwbc.sim.randomization``'s
@@ -182,6 +183,9 @@ def write_students_report(runs: dict[str, str | Path], eval_dir: str | Path, out
         pushes = cfg.get("task", {}).get("randomization", {}).get("push_interval_s")
         if pushes is not None and [float(x) for x in pushes] == list(PAPER_PUSH_INTERVAL_S):
             flags += " --randomization paper"
+        share = float(cfg.get("task", {}).get("clip_start_share", 0.0))
+        if share != STUDENT_CLIP_START_SHARE:  # runs before the setting started every episode at a random phase
+            flags += f" --clip-start-share {share:g}"
         motions = motions_option(run.get("motions", ""))
         lines.append(f"lwbc train student --teacher teacher --arch {cfg['arch']} --encoder "
                      f"{runs_encoder(run).split(':')[0]} --preset {cfg['preset']}{motions} --out runs/student-{name} "
@@ -222,7 +226,8 @@ def _student_run(path: str | Path) -> dict[str, Any]:
         raise LwbcError(f"{path}: is a {meta['kind']} checkpoint, not a student")
     config = dict(meta.get("train_config", {}))
     return {"path": meta["source"], "iteration": int(config.get("iteration", 0)), "history": [],
-            "config": config, "parents": [], "encoder": meta.get("text_encoder")}
+            "config": config, "parents": [], "encoder": meta.get("text_encoder"),
+            "motions": str(config.get("motions", ""))}
 
 
 def runs_encoder(run: dict[str, Any]) -> str:

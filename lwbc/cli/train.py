@@ -82,9 +82,10 @@ def _register_student(tsub: argparse._SubParsersAction) -> None:
     st.add_argument("--no-text-normalization", action="store_true",
                     help="feed the text embedding to the network as the encoder gives it (how students were "
                          "trained before its standardisation existed)")
-    st.add_argument("--clip-start-share", type=float, default=0.0,
+    st.add_argument("--clip-start-share", type=float, default=None,
                     help="share of the episodes that start at their clip's first frame, from rest, as every "
-                         "evaluation episode and text command does (default 0: all at a random phase)")
+                         "evaluation episode and text command does (default 0.5; 0: all at a random phase, "
+                         "as runs made before this setting)")
     st.add_argument("--cpu-minutes", type=float, default=None,
                     help="stop (and save) once the run has used this much CPU time (equal-CPU A/B arms)")
     st.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
@@ -132,13 +133,13 @@ def _train_student(args: argparse.Namespace) -> int:
                              num_envs=args.envs, seed=args.seed, save_interval=args.save_interval,
                              no_randomization=args.no_randomization, as_json=args.json,
                              randomization=args.randomization, cpu_minutes=args.cpu_minutes,
-                             clip_start_share=args.clip_start_share,
                              **{name: value for name, value in (("beta_start", args.beta_start),
                                                                 ("beta_iterations", args.beta_iterations),
                                                                 ("buffer_capacity", args.buffer_rows),
                                                                 ("updates_per_iteration", args.updates_per_iteration),
                                                                 ("learning_rate", args.learning_rate),
                                                                 ("lambda_kl", args.kl_weight),
+                                                                ("clip_start_share", args.clip_start_share),
                                                                 ("text_normalization",
                                                                  False if args.no_text_normalization else None))
                                 if value is not None})

@@ -8,6 +8,12 @@ from typing import Any
 from lwbc.errors import LwbcError, choices_message
 from lwbc.text.encoders import TEXT_ENCODER_NAMES
 
+STUDENT_CLIP_START_SHARE = 0.5
+"""Default share of the distillation's episodes that start at their clip's first frame, from rest.
+An A/B (CVAE, 250 DAgger iterations, two seeds, reports/students/ab.md) against 0 (every episode at
+a random phase): the mean command fidelity of the training captions rose in both seeds (+0.070
+[0.014, 0.126] and +0.059 [0.018, 0.103], paired over 101 episodes) with tracking success unchanged."""
+
 STUDENT_RANDOMIZATIONS: tuple[str, ...] = ("teacher", "paper")
 """Whose domain randomisation a student is distilled under: its teacher's training record, or the paper's default."""
 
@@ -45,7 +51,7 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
                   iterations: int = 1000, relative_tracking: bool = True, resume: bool = False,
                   num_envs: int = 64, seed: int = 0, save_interval: int = 25, no_randomization: bool = False,
                   randomization: str = "teacher", cpu_minutes: float | None = None,
-                  clip_start_share: float = 0.0, **overrides: Any) -> dict[str, Any]:
+                  clip_start_share: float = STUDENT_CLIP_START_SHARE, **overrides: Any) -> dict[str, Any]:
     """Train (or continue) a student by DAgger from ``teacher``; returns the run's result.
 
     Writes TensorBoard logs to ``OUT/tb``, training states to ``OUT/checkpoints`` and the final

@@ -96,10 +96,18 @@ def test_students_page_from_checkpoints_when_the_runs_are_gone(tmp_path) -> None
                                  tmp_path / "rep")
     text = page.read_text()
     assert "| cvae | 800 |" in text and "not kept" in text and "loss_curves.png" not in text
-    # the shipped students predate the text standardisation and the teacher's randomisation: the
-    # command that rebuilds them must say so
+    # the command that rebuilds a shipped student must reproduce its settings: the flags for the
+    # text standardisation and the randomisation follow what its checkpoint records
+    from lwbc.policies.checkpoint import read_checkpoint, resolve_checkpoint
+
     cvae_command = next(line for line in text.splitlines() if line.startswith("lwbc train student") and "cvae" in line)
-    assert "--no-text-normalization" in cvae_command and "--randomization paper" in cvae_command
+    trained = read_checkpoint(resolve_checkpoint("cvae"))[0]["train_config"]
+    assert ("--no-text-normalization" in cvae_command) == (not trained.get("text_normalization", False))
+    paper_pushes = list(trained["task"]["randomization"]["push_interval_s"]) == [10.0, 15.0]
+    assert ("--randomization paper" in cvae_command) == paper_pushes
+    assert "--motions builtin,bvh:…/cmu" in cvae_command
+    share = trained["task"].get("clip_start_share", 0.0)
+    assert ("--clip-start-share" in cvae_command) == (share != 0.5)
 
 
 def test_the_students_training_command_names_the_library_it_was_trained_on() -> None:

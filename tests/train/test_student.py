@@ -316,3 +316,20 @@ def test_clip_start_share_reaches_the_distillation_task(tiny_clips, teacher_ckpt
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--clip-start-share must be within [0, 1]" in err[0]
     assert not (tmp_path / "bad").exists()
+
+
+def test_new_students_start_half_their_episodes_at_the_clip_start_unless_told(monkeypatch) -> None:
+    """The default is the A/B's winning share; --clip-start-share 0 gives the runs made before it."""
+    import inspect
+
+    import lwbc.cli.train as cli_train
+    from lwbc.cli import main
+    from lwbc.train.student_run import STUDENT_CLIP_START_SHARE, train_student
+
+    assert inspect.signature(train_student).parameters["clip_start_share"].default == STUDENT_CLIP_START_SHARE == 0.5
+    seen: dict = {}
+    monkeypatch.setattr(cli_train, "run_train_student", lambda **kw: seen.update(kw) or 0)
+    assert main(["train", "student", "--teacher", "teacher", "--out", "x"]) == 0
+    assert "clip_start_share" not in seen
+    assert main(["train", "student", "--teacher", "teacher", "--out", "x", "--clip-start-share", "0"]) == 0
+    assert seen["clip_start_share"] == 0.0
