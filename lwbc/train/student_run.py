@@ -90,8 +90,7 @@ def train_student(teacher: str, arch: str, encoder: str, preset: str, motions: s
         teacher_task.pop("randomization", None)
     if not 0.0 <= clip_start_share <= 1.0:
         raise LwbcError(f"--clip-start-share must be within [0, 1], got {clip_start_share}")
-    if clip_start_share > 0:  # absent when off, so runs that predate the setting resume
-        teacher_task["clip_start_share"] = float(clip_start_share)
+    teacher_task["clip_start_share"] = float(clip_start_share)  # 0 is also what older runs' states upgrade to
     clips, motions_id = resolve_motions(motions)
     text_encoder = make_text_encoder(encoder)
     cfg = make_student_train_cfg(arch=arch, preset=preset, num_envs=num_envs, seed=seed,

@@ -204,17 +204,19 @@ class TeacherTrainer:
                      and state.get("motions") == self.motions_id)
         self._restore(state, task=same_task)
         if self.cfg.schedule == "fixed":  # a fixed rate is a setting of this run, not state to inherit
-            self.runner.alg.learning_rate = float(self.cfg.learning_rate)
-            for group in self.runner.alg.optimizer.param_groups:
-                group["lr"] = self.runner.alg.learning_rate
+            self._set_learning_rate(self.cfg.learning_rate)
         self.parents = [*json.loads(state.get("parents_json", "[]")),
                         {"checkpoint": str(path), "iteration": int(state["iteration"]), "config": parent_cfg}]
 
-    def _restore(self, state: dict, task: bool) -> None:
-        self.runner.alg.load(state["alg"], None, strict=True)
-        self.runner.alg.learning_rate = float(state["learning_rate"])
+    def _set_learning_rate(self, rate: float) -> None:
+        """PPO's learning rate and every Adam parameter group's, together."""
+        self.runner.alg.learning_rate = float(rate)
         for group in self.runner.alg.optimizer.param_groups:
             group["lr"] = self.runner.alg.learning_rate
+
+    def _restore(self, state: dict, task: bool) -> None:
+        self.runner.alg.load(state["alg"], None, strict=True)
+        self._set_learning_rate(state["learning_rate"])
         mine = distributed.rank_state(state, self.dist)  # None: a rank the saved run did not have
         if mine is not None:
             torch.set_rng_state(mine["torch_rng"])
