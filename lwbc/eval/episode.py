@@ -89,6 +89,10 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
         "success": lambda: metrics.compute_success(failed),
         "stability": lambda: metrics.compute_stability(failed, steps),
         "motion_quality": lambda: metrics.compute_motion_quality(keypoint, keypoint_ref, rec["q"], rec["q_ref"]),
+        "motion_quality_keypoint": lambda: metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"],
+                                                                                rec["q_ref"])[0],
+        "motion_quality_joint": lambda: metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"],
+                                                                             rec["q_ref"])[1],
         "keypoint_error_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref),
         "keypoint_error_max_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref, reduce="max"),
         "root_keypoint_error_mm": lambda: metrics.compute_root_relative_keypoint_error_mm(keypoint, keypoint_ref,
@@ -107,6 +111,9 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
         "travel_ratio": lambda: metrics.compute_travel_ratio(root, root_ref),
         "final_yaw_error_deg": lambda: metrics.compute_final_yaw_error_deg(rec["quat"], rec["quat_ref"]),
         "joint_error_rad": lambda: metrics.compute_joint_error_rad(rec["q"], rec["q_ref"]),
+        "leg_joint_error_rad": lambda: metrics.compute_joint_group_error_rad(rec["q"], rec["q_ref"], "leg"),
+        "arm_joint_error_rad": lambda: metrics.compute_joint_group_error_rad(rec["q"], rec["q_ref"], "arm"),
+        "wrist_joint_error_rad": lambda: metrics.compute_joint_group_error_rad(rec["q"], rec["q_ref"], "wrist"),
         "velocity_error_m_per_s": lambda: metrics.compute_velocity_error(keypoint, keypoint_ref, dt_s),
         "acceleration_error_m_per_s2": lambda: metrics.compute_acceleration_error(keypoint, keypoint_ref, dt_s),
         "jerk_m_per_s3": lambda: metrics.compute_jerk(keypoint, dt_s),
@@ -122,10 +129,10 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
 
 
 EPISODE_METRICS: tuple[str, ...] = (
-    "success", "stability", "motion_quality", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
+    "success", "stability", "motion_quality", "motion_quality_keypoint", "motion_quality_joint", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
     "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m", "root_pos_error_max_m",
     "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "travel_ratio",
-    "final_yaw_error_deg", "joint_error_rad",
+    "final_yaw_error_deg", "joint_error_rad", "leg_joint_error_rad", "arm_joint_error_rad", "wrist_joint_error_rad",
     "velocity_error_m_per_s", "acceleration_error_m_per_s2", "jerk_m_per_s3", "foot_sliding_m_per_s",
     "single_support_share", "ref_single_support_share", "touchdowns_per_s", "ref_touchdowns_per_s",
     "contact_agreement", "push_count",

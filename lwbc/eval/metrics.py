@@ -29,7 +29,10 @@ errors, normalized by an exponential function to (0, 1]", with its reward table'
     quality = 0.5 * mean_t exp(-||p_t - p_ref,t||^2 / 2) + 0.5 * mean_t exp(-||theta_t - theta_ref,t||^2 / 4)
 
 where the squared norms sum over all keypoints / all actuated joints. Its kernels are written out
-here (not taken from the training rewards) so the paper's definition stays fixed.
+here (not taken from the training rewards) so the paper's definition stays fixed. The two kernels
+are also reported on their own (``motion_quality_keypoint``, ``motion_quality_joint``), and the
+joint error per group (legs, shoulders and elbows, wrists): a wrist held off its reference moves
+no keypoint, so only the joint half and the wrist error show it.
 
 Other definitions: keypoint errors are mean Euclidean distances (mm) over time and the chosen
 keypoints, world frame (global), after subtracting each side's pelvis (root-relative), or after
@@ -45,6 +48,7 @@ import numpy as np
 
 from lwbc.errors import LwbcError
 from lwbc.math import wrap_angle_rad, yaw_of_quat
+from lwbc.robot.joints import JOINT_NAMES_27, JOINT_NAMES_29, LEG_JOINTS
 
 STABILITY_STEPS = 1000
 """Control steps an episode must survive to count as stable (20 s at 50 Hz)."""
@@ -63,6 +67,13 @@ MAX_KEYPOINT_ERROR_M = 0.5
 """Mean keypoint distance to the reference beyond which tracking is lost."""
 MAX_YAW_ERROR_DEG = 45.0
 """Pelvis heading error beyond which the heading is lost."""
+
+JOINT_GROUPS: dict[str, tuple[str, ...]] = {
+    "leg": LEG_JOINTS,
+    "arm": tuple(n for n in JOINT_NAMES_29[15:] if "wrist" not in n),
+    "wrist": tuple(n for n in JOINT_NAMES_29 if "wrist" in n),
+}
+"""Joint groups of the per-group joint errors: legs, shoulders and elbows, wrists."""
 
 REASON_SIM_FAILURE, REASON_FALL = "simulator failure", "fall"
 REASON_LOST_TRACKING, REASON_HEADING_LOST = "lost tracking", "heading lost"
@@ -162,10 +173,20 @@ def compute_motion_quality(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.nd
     q, q_ref = _check_pair("motion quality joints", joint_pos, ref_joint_pos, 2)
     if len(keypoint) != len(q):
         raise LwbcError(f"motion quality: {len(keypoint)} keypoint frames but {len(q)} joint frames")
+    keypoint_term, joint_term = compute_motion_quality_terms(keypoint, keypoint_ref, q, q_ref)
+    return QUALITY_KEYPOINT_WEIGHT * keypoint_term + (1.0 - QUALITY_KEYPOINT_WEIGHT) * joint_term
+
+
+def compute_motion_quality_terms(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
+                                 joint_pos: np.ndarray, ref_joint_pos: np.ndarray) -> tuple[float, float]:
+    """The two kernels of the paper's motion quality, (keypoint, joint), each in (0, 1]: which half
+    of the quality is lost (the quality is their :data:`QUALITY_KEYPOINT_WEIGHT`-weighted sum)."""
+    keypoint, keypoint_ref = _check_pair("motion quality keypoints", keypoint_pos_w, ref_keypoint_pos_w, 3)
+    q, q_ref = _check_pair("motion quality joints", joint_pos, ref_joint_pos, 2)
     squared = np.sum((keypoint - keypoint_ref) ** 2, axis=(1, 2))
     keypoint_term = float(np.mean(np.exp(-squared / PAPER_KEYPOINT_SIGMA_SQ)))
     joint_term = float(np.mean(np.exp(-np.sum((q - q_ref) ** 2, axis=1) / PAPER_JOINT_SIGMA_SQ)))
-    return QUALITY_KEYPOINT_WEIGHT * keypoint_term + (1.0 - QUALITY_KEYPOINT_WEIGHT) * joint_term
+    return keypoint_term, joint_term
 
 
 def compute_keypoint_error_mm(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
@@ -256,6 +277,25 @@ def compute_joint_error_rad(joint_pos: np.ndarray, ref_joint_pos: np.ndarray) ->
     """Mean absolute joint-angle error over time and joints (rad)."""
     q, q_ref = _check_pair("joint error", joint_pos, ref_joint_pos, 2)
     return float(np.mean(np.abs(q - q_ref)))
+
+
+def joint_group_columns(group: str, num_joints: int) -> list[int]:
+    """Columns of a joint group (:data:`JOINT_GROUPS`) in a (T, 27) or (T, 29) joint array."""
+    if group not in JOINT_GROUPS:
+        raise LwbcError(f"unknown joint group {group!r}; valid: {', '.join(JOINT_GROUPS)}")
+    names = {27: JOINT_NAMES_27, 29: JOINT_NAMES_29}.get(num_joints)
+    if names is None:
+        raise LwbcError(f"joint groups need 27 or 29 joint columns, got {num_joints}")
+    return [i for i, n in enumerate(names) if n in JOINT_GROUPS[group]]
+
+
+def compute_joint_group_error_rad(joint_pos: np.ndarray, ref_joint_pos: np.ndarray, group: str) -> float:
+    """Mean absolute joint-angle error (rad) over time and the joints of one group (``leg``, ``arm``,
+    ``wrist``): a policy that holds its wrists 0.7 rad off the reference, which moves no keypoint,
+    shows here and nowhere else."""
+    q, q_ref = _check_pair("joint error", joint_pos, ref_joint_pos, 2)
+    cols = joint_group_columns(group, q.shape[1])
+    return float(np.mean(np.abs(q[:, cols] - q_ref[:, cols])))
 
 
 def compute_velocity_error(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray, dt_s: float) -> float:
@@ -362,7 +402,8 @@ __all__ = [
     "judge_step", "first_failure", "compute_success", "compute_stability", "compute_motion_quality",
     "compute_keypoint_error_mm", "compute_root_relative_keypoint_error_mm", "compute_local_keypoint_error_mm",
     "compute_root_position_error_m", "compute_root_yaw_error_deg", "compute_root_velocity_error",
-    "compute_joint_error_rad", "compute_velocity_error", "compute_acceleration_error", "compute_jerk",
+    "compute_joint_error_rad", "compute_joint_group_error_rad", "joint_group_columns", "JOINT_GROUPS",
+    "compute_motion_quality_terms", "compute_velocity_error", "compute_acceleration_error", "compute_jerk",
     "compute_foot_sliding", "compute_robot_contacts", "compute_reference_contacts", "compute_single_support_share",
     "compute_touchdowns_per_s", "compute_contact_agreement",
 ]

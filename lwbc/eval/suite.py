@@ -70,10 +70,11 @@ SUITE_FORMAT_VERSION = 1
 SHIPPED_SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
 
 REFERENCE_METRICS: tuple[str, ...] = (
-    "motion_quality", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
-    "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m", "root_pos_error_max_m",
+    "motion_quality", "motion_quality_keypoint", "motion_quality_joint", "keypoint_error_mm", "keypoint_error_max_mm",
+    "root_keypoint_error_mm", "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m",
+    "root_pos_error_max_m",
     "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "travel_ratio",
-    "final_yaw_error_deg", "joint_error_rad",
+    "final_yaw_error_deg", "joint_error_rad", "leg_joint_error_rad", "arm_joint_error_rad", "wrist_joint_error_rad",
     "velocity_error_m_per_s", "acceleration_error_m_per_s2", "ref_single_support_share", "ref_touchdowns_per_s",
     "contact_agreement",
 )

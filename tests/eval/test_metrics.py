@@ -52,6 +52,43 @@ def test_joint_error_is_mean_absolute_radians() -> None:
     assert M.compute_joint_error_rad(err, q) == pytest.approx(0.15)
 
 
+def test_quality_terms_name_the_half_that_is_lost() -> None:
+    """Wrists 0.7 rad off with every keypoint on its reference: the keypoint term stays 1, the joint
+    term and the quality fall, and the two terms rebuild the quality."""
+    from lwbc.robot.joints import JOINT_NAMES_27
+
+    keypoint = np.zeros((4, 7, 3))
+    q_ref = np.zeros((4, 27))
+    q = q_ref.copy()
+    q[:, [JOINT_NAMES_27.index("left_wrist_yaw_joint"), JOINT_NAMES_27.index("right_wrist_yaw_joint")]] = 0.7
+    keypoint_term, joint_term = M.compute_motion_quality_terms(keypoint, keypoint, q, q_ref)
+    assert keypoint_term == 1.0
+    assert joint_term == pytest.approx(math.exp(-2 * 0.49 / 4))
+    quality = M.compute_motion_quality(keypoint, keypoint, q, q_ref)
+    assert quality == pytest.approx(0.5 * keypoint_term + 0.5 * joint_term) and quality < 0.95
+
+
+def test_joint_group_errors_blame_the_right_group() -> None:
+    """A wrist offset shows in the wrist error only; a knee offset in the leg error only (27 and 29 columns)."""
+    from lwbc.robot.joints import JOINT_NAMES_27, JOINT_NAMES_29
+
+    for names in (JOINT_NAMES_27, JOINT_NAMES_29):
+        q_ref = np.zeros((3, len(names)))
+        wrist, knee = q_ref.copy(), q_ref.copy()
+        wrist[:, names.index("left_wrist_yaw_joint")] = 0.6
+        knee[:, names.index("right_knee_joint")] = 0.6
+        assert M.compute_joint_group_error_rad(wrist, q_ref, "wrist") == pytest.approx(0.6 / 6)
+        assert M.compute_joint_group_error_rad(wrist, q_ref, "arm") == 0.0
+        assert M.compute_joint_group_error_rad(wrist, q_ref, "leg") == 0.0
+        assert M.compute_joint_group_error_rad(knee, q_ref, "leg") == pytest.approx(0.6 / 12)
+        assert M.compute_joint_group_error_rad(knee, q_ref, "wrist") == 0.0
+    assert len(M.joint_group_columns("arm", 27)) == 8
+    with pytest.raises(LwbcError, match="valid: leg, arm, wrist"):
+        M.compute_joint_group_error_rad(q_ref, q_ref, "hands")
+    with pytest.raises(LwbcError, match="27 or 29"):
+        M.compute_joint_group_error_rad(np.zeros((3, 4)), np.zeros((3, 4)), "leg")
+
+
 def test_velocity_and_acceleration_error() -> None:
     """A keypoint moving at 1 m/s against a static reference: 1 m/s velocity error, no acceleration error."""
     t = np.arange(10) * 0.02
