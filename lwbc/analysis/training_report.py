@@ -31,12 +31,14 @@ STUDENT_CURVE_KEYS = (
 )
 TRACKING_METRICS = (("success", "success (README rule)", "{:.1%}"),
                     ("motion_quality", "paper motion quality", "{:.3f}"),
+                    ("motion_quality_joint", "its joint kernel", "{:.3f}"),
                     ("keypoint_error_mm", "keypoint error (mm)", "{:.0f}"),
                     ("root_keypoint_error_mm", "root-relative keypoint error (mm)", "{:.0f}"),
                     ("root_pos_error_m", "root position error (m)", "{:.2f}"),
                     ("root_yaw_error_deg", "heading error (deg)", "{:.1f}"),
                     ("contact_agreement", "contact agreement", "{:.0%}"),
-                    ("joint_error_rad", "joint error (rad)", "{:.3f}"))
+                    ("joint_error_rad", "joint error (rad)", "{:.3f}"),
+                    ("wrist_joint_error_rad", "wrist joint error (rad)", "{:.3f}"))
 """Columns of the tracking tables (a metric an older evaluation lacks shows n/a), then ``failures``."""
 
 
