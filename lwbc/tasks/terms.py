@@ -144,7 +144,10 @@ TRACKER_REWARDS: dict[str, RewardTerm] = {
     "anchor_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_anchor_pos(s.sim.sensor_base_pos_w, s.ref_root_pos_w)),
     "anchor_ori": RewardTerm(1.0, lambda s: tracker_rewards.compute_anchor_ori(s.sim.rot_wb, s.ref_rot_wb)),
     "body_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_body_pos(s.body_rel, s.ref_body_rel)),
-    "joint_pos": RewardTerm(1.0, lambda s: tracker_rewards.compute_joint_pos(s.sim.joint_pos, s.ref.joint_pos)),
+    # joint_pos 3.0, not 1.0 (reports/teacher/ab.md, from iteration 8,200 at learning rate 1e-4, two
+    # seeds): paper motion quality +0.045 [0.041, 0.049] and +0.009 [0.005, 0.013], success +1.9 and
+    # +1.4 points (not resolved).
+    "joint_pos": RewardTerm(3.0, lambda s: tracker_rewards.compute_joint_pos(s.sim.joint_pos, s.ref.joint_pos)),
     "root_lin_vel": RewardTerm(1.0, lambda s: tracker_rewards.compute_root_lin_vel(s.sim.base_lin_vel_w, s.ref.root_lin_vel_w)),
     "root_ang_vel": RewardTerm(1.0, lambda s: tracker_rewards.compute_root_ang_vel(s.sim.base_ang_vel_w, s.ref.root_ang_vel_w)),
     "foot_pos": RewardTerm(0.5, lambda s: tracker_rewards.compute_foot_pos(s.body_rel[:, FOOT_KEYPOINTS],
@@ -161,9 +164,14 @@ TRACKER_REWARDS: dict[str, RewardTerm] = {
     "joint_torque": RewardTerm(-2e-7, lambda s: rewards.compute_joint_torque(s.sim.actuator_torque), True),
     "joint_acc": RewardTerm(-1e-8, lambda s: rewards.compute_joint_acc(s.sim.joint_acc), True),
     "termination": RewardTerm(-50.0, lambda s: rewards.compute_termination(s.terminated)),
+    "residual_magnitude": RewardTerm(0.0, lambda s: tracker_rewards.compute_residual_magnitude(s.residual)),
 }
 """Anchor, body, joint, velocity and foot tracking; penalties relative to the reference; the
 effort and smoothness penalties (torques and accelerations 10x below the paper's) phase in."""
+
+ADDED_REWARD_TERMS: dict[str, dict[str, float]] = {"tracker": {"residual_magnitude": 0.0}}
+"""Terms added to a preset after training states were written, with the weight that reproduces the
+old behaviour: a stored configuration without them is upgraded with these (new terms go last)."""
 
 REWARD_PRESETS: dict[str, dict[str, RewardTerm]] = {"paper": PAPER_REWARDS, "tracker": TRACKER_REWARDS}
 

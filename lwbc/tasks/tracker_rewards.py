@@ -107,6 +107,16 @@ def compute_residual_rate(residual: np.ndarray, last_residual: np.ndarray) -> np
     return np.sum((residual - last_residual) ** 2, axis=1)
 
 
+def compute_residual_magnitude(residual: np.ndarray) -> np.ndarray:
+    """Sum of squared residual actions (raw units) per world.
+
+    In raw units, not radians: a joint with a small action scale (the wrists, 0.075 rad per unit)
+    otherwise has almost no pull back to its reference, and its residual drifts (the teacher at
+    iteration 9,000 held both wrist yaws 0.8 rad off, 12 units, moving no keypoint).
+    """
+    return np.sum(residual**2, axis=1)
+
+
 def compute_soft_joint_limit(joint_pos: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Sum of how far (rad) joints are outside the central ``SOFT_LIMIT_FRACTION`` of their range."""
     mid, half = (upper + lower) / 2.0, (upper - lower) / 2.0 * SOFT_LIMIT_FRACTION

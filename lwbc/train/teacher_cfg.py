@@ -133,7 +133,17 @@ LEGACY_DEFAULTS: dict = {}
 def _upgraded(saved: dict) -> dict:
     if not LEGACY_DEFAULTS:
         LEGACY_DEFAULTS.update(cfg_to_json(TeacherTrainCfg()))
-    return upgrade_config(saved, LEGACY_DEFAULTS)
+    out = upgrade_config(saved, LEGACY_DEFAULTS)
+    task = out.get("task")
+    if isinstance(task, dict) and isinstance(task.get("reward_weights"), list):
+        from lwbc.tasks.terms import ADDED_REWARD_TERMS
+
+        have = {name for name, _ in task["reward_weights"]}
+        added = [[name, weight] for name, weight in ADDED_REWARD_TERMS.get(task.get("preset", ""), {}).items()
+                 if name not in have]
+        if added:
+            out["task"] = {**task, "reward_weights": [*task["reward_weights"], *added]}
+    return out
 
 
 def _tupled(value: object) -> object:

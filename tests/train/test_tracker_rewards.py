@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from lwbc.math import yaw_rotmat
 from lwbc.tasks import tracker_rewards as T
@@ -59,6 +60,18 @@ def test_loaded_foot_speed_ignores_swing_feet_and_grows_linearly() -> None:
     force = np.array([[300.0, 0.0]])
     assert np.isclose(T.compute_loaded_foot_speed(force, vel, 100.0)[0], 0.2)
     assert np.isclose(T.compute_loaded_foot_speed(force, 2 * vel, 100.0)[0], 0.4)
+
+
+def test_residual_magnitude_counts_raw_units_so_a_drifting_wrist_costs_most() -> None:
+    """Zero residual (PD target = reference) costs nothing; 12 units on one wrist cost 144, as much
+    as 12 units anywhere: the pull back does not shrink with a joint's action scale."""
+    zero = np.zeros((2, 27))
+    assert np.all(T.compute_residual_magnitude(zero) == 0.0)
+    wrist, knee = zero.copy(), zero.copy()
+    wrist[0, 19], knee[0, 3] = 12.0, 12.0
+    assert T.compute_residual_magnitude(wrist)[0] == pytest.approx(144.0)
+    assert T.compute_residual_magnitude(knee)[0] == T.compute_residual_magnitude(wrist)[0]
+    assert T.compute_residual_magnitude(wrist)[1] == 0.0
 
 
 def test_residual_rate_does_not_penalise_the_reference_motion() -> None:
