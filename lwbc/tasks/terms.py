@@ -164,7 +164,9 @@ TRACKER_REWARDS: dict[str, RewardTerm] = {
     "joint_torque": RewardTerm(-2e-7, lambda s: rewards.compute_joint_torque(s.sim.actuator_torque), True),
     "joint_acc": RewardTerm(-1e-8, lambda s: rewards.compute_joint_acc(s.sim.joint_acc), True),
     "termination": RewardTerm(-50.0, lambda s: rewards.compute_termination(s.terminated)),
-    "residual_magnitude": RewardTerm(0.0, lambda s: tracker_rewards.compute_residual_magnitude(s.residual)),
+    # -1e-3, not 0 (reports/teacher/ab.md, from iteration 9,000, two seeds): paper motion quality
+    # +0.051 [0.047, 0.056] and +0.013 [0.008, 0.018], success +0.5 and +0.0 points (not resolved).
+    "residual_magnitude": RewardTerm(-1e-3, lambda s: tracker_rewards.compute_residual_magnitude(s.residual)),
 }
 """Anchor, body, joint, velocity and foot tracking; penalties relative to the reference; the
 effort and smoothness penalties (torques and accelerations 10x below the paper's) phase in."""

@@ -133,19 +133,21 @@ def test_configs_saved_before_the_new_fields_still_compare_equal() -> None:
     assert upgrade_config(old, current) == current
 
 
-def test_a_tracker_state_saved_before_a_new_reward_term_loads_and_compares_equal() -> None:
-    """A stored tracker configuration without ``residual_magnitude`` gets it at weight 0 (the old
-    behaviour), so old states load and resume; an explicit non-zero weight still differs."""
+def test_a_tracker_state_saved_before_a_new_reward_term_loads_with_its_old_behaviour() -> None:
+    """A stored tracker configuration without ``residual_magnitude`` gets it at weight 0 (what that
+    run trained with), not the preset's weight today: it loads, and resumes only where 0 is asked for."""
     from lwbc.train.teacher_cfg import _learning_config, _upgraded, cfg_from_json
 
-    current = cfg_to_json(make_teacher_train_cfg(preset="tracker"))
-    old = json.loads(json.dumps(current))
+    def with_residual_weight(weight: float) -> dict:
+        weights = tuple((k, weight if k == "residual_magnitude" else w)
+                        for k, w in make_task_cfg(1, preset="tracker").reward_weights)
+        return cfg_to_json(make_teacher_train_cfg(preset="tracker", task_overrides={"reward_weights": weights}))
+
+    old = with_residual_weight(0.0)
     old["task"]["reward_weights"] = [[k, w] for k, w in old["task"]["reward_weights"] if k != "residual_magnitude"]
-    assert _learning_config(_upgraded(old)) == _learning_config(current)
     assert dict(cfg_from_json(old).task.reward_weights)["residual_magnitude"] == 0.0
-    penalised = make_teacher_train_cfg(preset="tracker", task_overrides={"reward_weights": tuple(
-        (k, -1e-3 if k == "residual_magnitude" else w) for k, w in make_task_cfg(1, preset="tracker").reward_weights)})
-    assert _learning_config(_upgraded(old)) != _learning_config(cfg_to_json(penalised))
+    assert _learning_config(_upgraded(old)) == _learning_config(with_residual_weight(0.0))
+    assert _learning_config(_upgraded(old)) != _learning_config(cfg_to_json(make_teacher_train_cfg(preset="tracker")))
 
 
 def test_non_finite_parameters_stop_training(tiny_clips, tmp_path) -> None:
