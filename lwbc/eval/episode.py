@@ -14,6 +14,8 @@ the rule's fall test and the heading use the pelvis pose after the step, as the 
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -82,6 +84,10 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
     keypoint, keypoint_ref, root, root_ref = rec["keypoint"], rec["keypoint_ref"], rec["root"], rec["root_ref"]
     robot_contacts = metrics.compute_robot_contacts(rec["foot_force"])
 
+    @functools.cache
+    def quality_terms() -> tuple[float, float]:
+        return metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"], rec["q_ref"])
+
     def ref_contacts() -> np.ndarray:
         return metrics.compute_reference_contacts(keypoint_ref[:, list(metrics.FOOT_KEYPOINTS)], dt_s)
 
@@ -89,10 +95,8 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
         "success": lambda: metrics.compute_success(failed),
         "stability": lambda: metrics.compute_stability(failed, steps),
         "motion_quality": lambda: metrics.compute_motion_quality(keypoint, keypoint_ref, rec["q"], rec["q_ref"]),
-        "motion_quality_keypoint": lambda: metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"],
-                                                                                rec["q_ref"])[0],
-        "motion_quality_joint": lambda: metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"],
-                                                                             rec["q_ref"])[1],
+        "motion_quality_keypoint": lambda: quality_terms()[0],
+        "motion_quality_joint": lambda: quality_terms()[1],
         "keypoint_error_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref),
         "keypoint_error_max_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref, reduce="max"),
         "root_keypoint_error_mm": lambda: metrics.compute_root_relative_keypoint_error_mm(keypoint, keypoint_ref,
