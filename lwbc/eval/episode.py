@@ -79,8 +79,9 @@ class EpisodeBuffer:
 
 
 def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: bool, steps: int,
-                    dt_s: float, push_count: int = 0) -> dict[str, float]:
-    """The suite's metrics of one recorded episode (arrays with a leading time axis, keys of :class:`EpisodeBuffer`)."""
+                    dt_s: float, push_count: int = 0, planned_steps: int | None = None) -> dict[str, float]:
+    """The suite's metrics of one recorded episode (arrays with a leading time axis, keys of :class:`EpisodeBuffer`);
+    ``planned_steps`` is the episode's planned length (``steps`` when not given)."""
     keypoint, keypoint_ref, root, root_ref = rec["keypoint"], rec["keypoint_ref"], rec["root"], rec["root_ref"]
     robot_contacts = metrics.compute_robot_contacts(rec["foot_force"])
 
@@ -88,13 +89,19 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
     def quality_terms() -> tuple[float, float]:
         return metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"], rec["q_ref"])
 
+    @functools.cache
+    def quality() -> float:
+        return metrics.compute_motion_quality(keypoint, keypoint_ref, rec["q"], rec["q_ref"])
+
     def ref_contacts() -> np.ndarray:
         return metrics.compute_reference_contacts(keypoint_ref[:, list(metrics.FOOT_KEYPOINTS)], dt_s)
 
     funcs: dict[str, Callable[[], float]] = {
         "success": lambda: metrics.compute_success(failed),
         "stability": lambda: metrics.compute_stability(failed, steps),
-        "motion_quality": lambda: metrics.compute_motion_quality(keypoint, keypoint_ref, rec["q"], rec["q_ref"]),
+        "motion_quality": quality,
+        "motion_quality_clip": lambda: metrics.compute_motion_quality_over_clip(quality(), steps,
+                                                                                planned_steps or steps),
         "motion_quality_keypoint": lambda: quality_terms()[0],
         "motion_quality_joint": lambda: quality_terms()[1],
         "keypoint_error_mm": lambda: metrics.compute_keypoint_error_mm(keypoint, keypoint_ref),
@@ -133,7 +140,7 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
 
 
 EPISODE_METRICS: tuple[str, ...] = (
-    "success", "stability", "motion_quality", "motion_quality_keypoint", "motion_quality_joint", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
+    "success", "stability", "motion_quality", "motion_quality_clip", "motion_quality_keypoint", "motion_quality_joint", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
     "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m", "root_pos_error_max_m",
     "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "travel_ratio",
     "final_yaw_error_deg", "joint_error_rad", "leg_joint_error_rad", "arm_joint_error_rad", "wrist_joint_error_rad",

@@ -30,7 +30,9 @@ errors, normalized by an exponential function to (0, 1]", with its reward table'
 
 where the squared norms sum over all keypoints / all actuated joints. Its kernels are written out
 here (not taken from the training rewards) so the paper's definition stays fixed. The two kernels
-are also reported on their own (``motion_quality_keypoint``, ``motion_quality_joint``), and the
+are also reported on their own (``motion_quality_keypoint``, ``motion_quality_joint``), the quality
+over the whole planned episode with the frames after an early end scored 0
+(``motion_quality_clip``: the paper's averages only the frames an episode lasted), and the
 joint error per group (legs, shoulders and elbows, wrists): a wrist held off its reference moves
 no keypoint, so only the joint half and the wrist error show it.
 
@@ -175,6 +177,19 @@ def compute_motion_quality(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.nd
         raise LwbcError(f"motion quality: {len(keypoint)} keypoint frames but {len(q)} joint frames")
     keypoint_term, joint_term = compute_motion_quality_terms(keypoint, keypoint_ref, q, q_ref)
     return QUALITY_KEYPOINT_WEIGHT * keypoint_term + (1.0 - QUALITY_KEYPOINT_WEIGHT) * joint_term
+
+
+def compute_motion_quality_over_clip(quality: float, steps: int, planned_steps: int) -> float:
+    """The paper's motion quality over the whole planned episode, the frames after an early end
+    scoring 0: ``quality * steps / planned_steps``.
+
+    The paper's quality averages only the frames an episode lasted, so a robot that loses the clip
+    in its first second, near its start pose, can outscore one that tracks it to the end (the
+    robot on a stand: 0.751 against the teacher's 0.738 on the tracking suite)."""
+    if planned_steps < 1 or steps < 0:
+        raise LwbcError(f"motion quality over the clip: need planned_steps >= 1 and steps >= 0, "
+                        f"got {planned_steps} and {steps}")
+    return float(quality) * min(int(steps), int(planned_steps)) / int(planned_steps)
 
 
 def compute_motion_quality_terms(keypoint_pos_w: np.ndarray, ref_keypoint_pos_w: np.ndarray,
@@ -403,7 +418,7 @@ __all__ = [
     "compute_keypoint_error_mm", "compute_root_relative_keypoint_error_mm", "compute_local_keypoint_error_mm",
     "compute_root_position_error_m", "compute_root_yaw_error_deg", "compute_root_velocity_error",
     "compute_joint_error_rad", "compute_joint_group_error_rad", "joint_group_columns", "JOINT_GROUPS",
-    "compute_motion_quality_terms", "compute_velocity_error", "compute_acceleration_error", "compute_jerk",
+    "compute_motion_quality_terms", "compute_motion_quality_over_clip", "compute_velocity_error", "compute_acceleration_error", "compute_jerk",
     "compute_foot_sliding", "compute_robot_contacts", "compute_reference_contacts", "compute_single_support_share",
     "compute_touchdowns_per_s", "compute_contact_agreement",
 ]

@@ -228,7 +228,7 @@ def run_batch(suite: SuiteCfg, clips: list, policy: EvalPolicy, batch: list[Epis
                 s = int(steps[w])
                 failure = Failure(str(reasons[w]), s * task.dt_s) if reasons[w] else Failure()
                 values = episode_metrics(suite.metrics.names, buffer.episode(w, s), bool(failure), s, task.dt_s,
-                                         int(sim.push_count[w] - pushes_at_start[w]))
+                                         int(sim.push_count[w] - pushes_at_start[w]), int(planned[w]))
                 if recorder is not None:
                     recorder.finish(w, {"steps": s, "terminated": bool(failure), "failure_reason": failure.reason,
                                         "metrics": values})

@@ -70,8 +70,8 @@ SUITE_FORMAT_VERSION = 1
 SHIPPED_SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
 
 REFERENCE_METRICS: tuple[str, ...] = (
-    "motion_quality", "motion_quality_keypoint", "motion_quality_joint", "keypoint_error_mm", "keypoint_error_max_mm",
-    "root_keypoint_error_mm", "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m",
+    "motion_quality", "motion_quality_clip", "motion_quality_keypoint", "motion_quality_joint",
+    "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm", "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m",
     "root_pos_error_max_m",
     "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "travel_ratio",
     "final_yaw_error_deg", "joint_error_rad", "leg_joint_error_rad", "arm_joint_error_rad", "wrist_joint_error_rad",

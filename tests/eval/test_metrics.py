@@ -68,6 +68,17 @@ def test_quality_terms_name_the_half_that_is_lost() -> None:
     assert quality == pytest.approx(0.5 * keypoint_term + 0.5 * joint_term) and quality < 0.95
 
 
+def test_quality_over_the_clip_ranks_a_robot_lost_early_below_one_that_tracks() -> None:
+    """Perfect frames for the first fifth of a clip and then lost score 0.2 over the clip, below a
+    policy at 0.7 over every frame; the paper's own quality ranks them the other way round."""
+    lost_early = M.compute_motion_quality_over_clip(1.0, steps=50, planned_steps=250)
+    tracked = M.compute_motion_quality_over_clip(0.7, steps=250, planned_steps=250)
+    assert lost_early == pytest.approx(0.2) and tracked == pytest.approx(0.7) and lost_early < tracked
+    assert M.compute_motion_quality_over_clip(0.7, steps=300, planned_steps=250) == pytest.approx(0.7)
+    with pytest.raises(LwbcError, match="planned_steps"):
+        M.compute_motion_quality_over_clip(0.7, steps=10, planned_steps=0)
+
+
 def test_joint_group_errors_blame_the_right_group() -> None:
     """A wrist offset shows in the wrist error only; a knee offset in the leg error only (27 and 29 columns)."""
     from lwbc.robot.joints import JOINT_NAMES_27, JOINT_NAMES_29

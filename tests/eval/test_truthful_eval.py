@@ -90,6 +90,7 @@ def test_standing_still_under_pushes_fails_every_turn_and_walk_for_the_right_rea
         if turn_deg > 50.0 or travel_m > 0.6:
             moving += 1
             assert m["success"] == 0.0 and failure.reason in ("heading lost", "lost tracking"), (clip.name, failure)
+            assert m["motion_quality_clip"] < m["motion_quality"], clip.name  # the frames it never reached score 0
             if travel_m < 0.4:
                 assert failure.reason == "heading lost", clip.name
         elif turn_deg < 40.0 and travel_m < 0.4:
@@ -114,6 +115,7 @@ def test_kinematic_playback_succeeds_on_every_clip_within_5_mm(builtin_clips, ki
     for clip, (_steps, failure, m) in kinematic_tracking.items():
         assert not failure and m["success"] == 1.0, (clip, failure)
         assert m["keypoint_error_max_mm"] < 5.0 and m["root_yaw_error_max_deg"] < 0.1, clip
+        assert m["motion_quality_clip"] == pytest.approx(m["motion_quality"]), clip
 
 
 def test_tracking_suite_pushes_every_episode_of_two_seconds(kinematic_tracking) -> None:
