@@ -15,7 +15,6 @@ the rule's fall test and the heading use the pelvis pose after the step, as the 
 from __future__ import annotations
 
 import functools
-
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -140,7 +139,8 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
 
 
 EPISODE_METRICS: tuple[str, ...] = (
-    "success", "stability", "motion_quality", "motion_quality_clip", "motion_quality_keypoint", "motion_quality_joint", "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
+    "success", "stability", "motion_quality", "motion_quality_clip", "motion_quality_keypoint", "motion_quality_joint",
+    "keypoint_error_mm", "keypoint_error_max_mm", "root_keypoint_error_mm",
     "local_keypoint_error_mm", "hand_error_mm", "foot_error_mm", "root_pos_error_m", "root_pos_error_max_m",
     "root_yaw_error_deg", "root_yaw_error_max_deg", "root_velocity_error_m_per_s", "travel_ratio",
     "final_yaw_error_deg", "joint_error_rad", "leg_joint_error_rad", "arm_joint_error_rad", "wrist_joint_error_rad",
