@@ -88,9 +88,9 @@ def episode_metrics(names: tuple[str, ...], rec: dict[str, np.ndarray], failed: 
     def quality_terms() -> tuple[float, float]:
         return metrics.compute_motion_quality_terms(keypoint, keypoint_ref, rec["q"], rec["q_ref"])
 
-    @functools.cache
     def quality() -> float:
-        return metrics.compute_motion_quality(keypoint, keypoint_ref, rec["q"], rec["q_ref"])
+        keypoint_term, joint_term = quality_terms()
+        return metrics.QUALITY_KEYPOINT_WEIGHT * keypoint_term + (1.0 - metrics.QUALITY_KEYPOINT_WEIGHT) * joint_term
 
     def ref_contacts() -> np.ndarray:
         return metrics.compute_reference_contacts(keypoint_ref[:, list(metrics.FOOT_KEYPOINTS)], dt_s)
